@@ -81,3 +81,47 @@ def test_assist_force_supports_and_is_reported():
     assert max(forces) > 10.0
     env.set_assist_scale(0.0)
     assert env.step(np.zeros(6))[4]['assist_force_n'] == 0.0
+
+
+def test_slow_fraction_draws_from_the_slow_band():
+    rng = np.random.default_rng(0)
+    plain = TaskRanges(speed_mps=(0.65, 2.0))
+    slow = TaskRanges(speed_mps=(0.65, 2.0), slow_fraction=0.5)
+    p = np.array([plain.draw_speed_mps(rng) for _ in range(4000)])
+    s = np.array([slow.draw_speed_mps(rng) for _ in range(4000)])
+    assert p.min() >= 0.65 and p.max() <= 2.0 and s.min() >= 0.65 and s.max() <= 2.0
+    in_band = np.mean(s <= 0.95)
+    # 0.5 from the band + 0.5 * 0.3 / 1.35 of the uniform part ~ 0.61; plain ~ 0.22
+    assert 0.57 < in_band < 0.65 and 0.18 < np.mean(p <= 0.95) < 0.26
+    with pytest.raises(ConfigError, match='slow_fraction'):
+        TaskRanges(slow_fraction=1.5)
+
+
+def test_reward_versions_speed_term_uses_the_stride_average():
+    new = ExoWalkEnv(reward_version=3)
+    old = ExoWalkEnv(reward_version=2)
+    for env in (new, old):
+        env.reset(seed=0, options={'speed_mps': 1.2, 'slope_deg': 0.0, 'phase': 0.0})
+    assert new.stride_speed_mps == 1.2
+    _, _, _, _, info_new = new.step(np.zeros(6))
+    _, _, _, _, info_old = old.step(np.zeros(6))
+    vx = new.sim.root_state()[1][0]
+    # one 10 ms step moves the stride average a fraction dt / stride period toward v_x
+    alpha = 0.01 / new.gait.stride_period_s
+    assert new.stride_speed_mps == pytest.approx(1.2 + alpha * (vx - 1.2))
+    assert info_new['reward_terms']['speed'] == pytest.approx(
+        np.exp(-25 * (new.stride_speed_mps - 1.2) ** 2))
+    assert info_old['reward_terms']['speed'] == pytest.approx(np.exp(-4 * (vx - 1.2) ** 2))
+    assert sum(new.reward_weights.values()) == pytest.approx(1.0)
+    assert sum(old.reward_weights.values()) == pytest.approx(1.0)
+    with pytest.raises(ConfigError, match='reward_version'):
+        ExoWalkEnv(reward_version=9)
+
+
+def test_uphill_trunk_reference_leans_forward():
+    env = ExoWalkEnv(reward_version=3)
+    env.reset(seed=0, options={'speed_mps': 1.2, 'slope_deg': 10.0, 'phase': 0.0})
+    _, _, _, _, info = env.step(np.zeros(6))
+    pitch = env.sim.root_state()[0][2]
+    ref = 0.5 * np.radians(10.0)
+    assert info['reward_terms']['upright'] == pytest.approx(np.exp(-10 * (pitch - ref) ** 2))

@@ -80,7 +80,9 @@ def test_curriculum_anneals_assist_to_zero_and_ends_on_full_task():
     cfg = TrainConfig(out_dir='unused', assist_start=1.0, assist_end_fraction=0.4)
     assert assist_for(0.0, cfg) == 1.0 and assist_for(0.2, cfg) == pytest.approx(0.5)
     assert assist_for(0.4, cfg) == 0.0 and assist_for(2.0, cfg) == 0.0
-    assert stage_for(0.0)[0] == 0 and stage_for(0.99)[0] == 2 and stage_for(5.0)[0] == 3
+    assert stage_for(0.0)[0] == 0 and stage_for(0.99)[0] == 2 and stage_for(1.2)[0] == 3
+    assert stage_for(5.0)[0] == 4 and stage_for(5.0)[1].slow_fraction > 0
+    assert stage_for(1.2)[1].slow_fraction == 0
     full = stage_for(0.99)[1]
     assert full.speed_mps == (0.65, 2.0) and set(full.slopes_deg) == {-10, -5, 0, 5, 10}
     assert set(stage_for(1.0)[1].slopes_deg) == {-10, -5, 0, 5, 10}

@@ -23,6 +23,8 @@ def _add_train(sub) -> None:
     p.add_argument('--resume', action='store_true', help='continue from the last checkpoint')
     p.add_argument('--checkpoint-s', type=float, default=300.0,
                    help='seconds between checkpoints')
+    p.add_argument('--reward-version', type=int, default=None,
+                   help='reward of env.REWARD_VERSIONS (default: the newest)')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     p.set_defaults(func=_run_train)
@@ -39,14 +41,17 @@ def _run_train(args) -> int:
     # training cleanly: the final checkpoint and export are written in train()'s finally.
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    from exo_sim.core.env import REWARD_VERSION
     out = args.out or default_out_dir()
+    version = args.reward_version or REWARD_VERSION
     if args.smoke:
         cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2, n_steps=128,
-                          batch_size=128, n_epochs=2, checkpoint_s=1e9, resume=args.resume)
+                          batch_size=128, n_epochs=2, checkpoint_s=1e9, resume=args.resume,
+                          reward_version=version)
     else:
         cfg = TrainConfig(out_dir=out, total_steps=args.steps, seed=args.seed,
                           n_envs=args.n_envs, checkpoint_s=args.checkpoint_s,
-                          resume=args.resume)
+                          resume=args.resume, reward_version=version)
     try:
         train(cfg)
     except KeyboardInterrupt:

@@ -25,15 +25,22 @@ Action (6, in [-1, 1]): residual PD targets on the reference pose, joint order a
 0.4 (ankles). The reference phase advances with time at the speed's stride period.
 
 Reward per step (weights sum to 1; every term in [0, 1], so staying alive pays):
-0.35 pose imitation ``exp(-2 * sum (q - q_ref)^2)``; 0.05 velocity imitation
-``exp(-0.1 * sum (qd - qd_ref)^2)``; 0.20 forward speed ``exp(-4 * (v_x - v_cmd)^2)``; 0.10
-upright trunk ``exp(-10 pitch^2)``; 0.10 foot contact pattern (fraction of the two feet whose
+0.30 pose imitation ``exp(-2 * sum (q - q_ref)^2)``; 0.05 velocity imitation
+``exp(-0.1 * sum (qd - qd_ref)^2)``; 0.20 forward speed ``exp(-25 * (v_avg - v_cmd)^2)`` on the
+stride-averaged speed ``v_avg`` (exponential average of the pelvis forward velocity with a time
+constant of one stride period, started at ``v_cmd``); 0.10 trunk posture
+``exp(-10 (pitch - pitch_ref)^2)``, ``pitch_ref = UPHILL_LEAN * max(slope, 0)`` (a forward lean
+uphill); 0.10 foot contact pattern (fraction of the two feet whose
 contact state equals the reference stance/swing, stance = first 60 % of each leg's cycle); 0.05
 ground reaction force realism ``exp(-4 * max(0, GRF_total / body weight - 1.3)^2)`` (no impact
 spikes) times 1 if any foot carries load; 0.05 effort ``exp(-0.05 * sum (tau_bio / mass)^2)``;
-0.10 moment imitation ``exp(-sum over hips, knees (tau_bio / mass - M_ref(phase))^2)``
-(Schwartz moments, N*m/kg; added at 4.3 M steps of the shipped run, before it the weights were
-pose 0.40, contact 0.15, no moment term).
+0.15 moment imitation ``exp(-sum over hips, knees (tau_bio / mass - M_ref(phase))^2)``
+(Schwartz moments, N*m/kg).
+
+Reward history of the shipped policy (``REWARD_VERSIONS``): version 1 (to 4.3 M steps) pose
+0.40, contact 0.15, no moment term, instantaneous speed ``exp(-4 (v_x - v_cmd)^2)``, upright
+``exp(-10 pitch^2)``; version 2 (4.3-6.36 M) added the moment term 0.10 (pose 0.35, contact
+0.10); version 3 (from 6.36 M) is the one above. ``ExoWalkEnv(reward_version=...)`` selects one.
 
 Termination (fall): pelvis height < 0.7 x leg length or |trunk pitch| > 0.7 rad. Truncation:
 ``max_episode_steps``.
@@ -75,8 +82,18 @@ ASSIST_MAX_FORCE_PER_KG = 3.0
 ASSIST_MAX_TORQUE_PER_KG = 3.0
 FALL_HEIGHT_FRACTION = 0.7
 FALL_PITCH_RAD = 0.7
-REWARD_WEIGHTS = {'pose': 0.35, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10,
-                  'contact': 0.10, 'grf': 0.05, 'effort': 0.05, 'moment': 0.10}
+REWARD_VERSIONS = {
+    1: {'pose': 0.40, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.15,
+        'grf': 0.05, 'effort': 0.05, 'moment': 0.0},
+    2: {'pose': 0.35, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
+        'grf': 0.05, 'effort': 0.05, 'moment': 0.10},
+    3: {'pose': 0.30, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
+        'grf': 0.05, 'effort': 0.05, 'moment': 0.15},
+}
+REWARD_VERSION = 3
+REWARD_WEIGHTS = REWARD_VERSIONS[REWARD_VERSION]
+SLOW_BAND_MPS = 0.3
+UPHILL_LEAN = 0.5  # trunk pitch reference per rad of incline (version 3)
 
 
 @dataclass(frozen=True)
@@ -88,11 +105,14 @@ class TaskRanges:
 
     :param speed_mps: (lo, hi) commanded speed. :param slopes_deg: slopes to choose from.
     :param size: (lo, hi) body size fraction; (0.5, 0.5) = median body.
+    :param slow_fraction: probability of drawing the speed from the slowest
+        ``SLOW_BAND_MPS`` of the range instead of the whole range (0 = plain uniform).
     """
 
     speed_mps: tuple[float, float] = (1.2, 1.2)
     slopes_deg: tuple[float, ...] = (0.0,)
     size: tuple[float, float] = (0.5, 0.5)
+    slow_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         lo, hi = self.speed_mps
@@ -100,6 +120,15 @@ class TaskRanges:
             raise ConfigError(f'speed range must satisfy 0.3 <= lo <= hi <= 3.0, got {lo, hi}')
         if not 0.0 <= self.size[0] <= self.size[1] <= 1.0:
             raise ConfigError(f'size range must lie in [0, 1], got {self.size}')
+        if not 0.0 <= self.slow_fraction <= 1.0:
+            raise ConfigError(f'slow_fraction must lie in [0, 1], got {self.slow_fraction}')
+
+    def draw_speed_mps(self, rng: np.random.Generator) -> float:
+        """Commanded speed, m/s: uniform, or from the slow band with ``slow_fraction``."""
+        lo, hi = self.speed_mps
+        if self.slow_fraction > 0.0 and rng.uniform() < self.slow_fraction:
+            hi = min(hi, lo + SLOW_BAND_MPS)
+        return float(rng.uniform(lo, hi))
 
 
 FULL_RANGES = TaskRanges(speed_mps=(0.65, 2.0), slopes_deg=(-10.0, -5.0, 0.0, 5.0, 10.0),
@@ -126,8 +155,14 @@ class ExoWalkEnv(gym.Env):
 
     def __init__(self, ranges: TaskRanges = TaskRanges(), *, max_episode_steps: int = 1000,
                  assist_scale: float = 0.0, sim_config: SimConfig = SimConfig(),
-                 random_phase_init: bool = True) -> None:
+                 random_phase_init: bool = True,
+                 reward_version: int = REWARD_VERSION) -> None:
         super().__init__()
+        if reward_version not in REWARD_VERSIONS:
+            raise ConfigError(f'reward_version must be one of {sorted(REWARD_VERSIONS)}, '
+                              f'got {reward_version}')
+        self.reward_version = reward_version
+        self.reward_weights = REWARD_VERSIONS[reward_version]
         self.ranges = ranges
         self.max_episode_steps = max_episode_steps
         self.assist_scale = assist_scale
@@ -139,6 +174,7 @@ class ExoWalkEnv(gym.Env):
         self.sim: HumanSim | None = None
         self.gait: ReferenceGait | None = None
         self.speed_mps = 1.2
+        self.stride_speed_mps = 1.2
         self.slope_deg = 0.0
         self.phase = 0.0
         self.steps = 0
@@ -171,7 +207,7 @@ class ExoWalkEnv(gym.Env):
         opts = options or {}
         rng = self.np_random
         r = self.ranges
-        self.speed_mps = float(opts.get('speed_mps', rng.uniform(*r.speed_mps)))
+        self.speed_mps = float(opts.get('speed_mps', r.draw_speed_mps(rng)))
         self.slope_deg = float(opts.get('slope_deg', rng.choice(np.asarray(r.slopes_deg))))
         height, mass = body_from_size(rng.uniform(*r.size))
         height = float(opts.get('height_m', height))
@@ -190,6 +226,7 @@ class ExoWalkEnv(gym.Env):
         self.sim.reset_to(q, qd, speed_mps=self.speed_mps)
         self.sim.set_assist_force(0.0, 0.0)
         self.steps = 0
+        self.stride_speed_mps = self.speed_mps
         self.exo_command_nm = np.zeros(4)
         self._contact = np.zeros(2)
         self.last_info = None
@@ -214,6 +251,8 @@ class ExoWalkEnv(gym.Env):
         self.phase += sim.config.control_dt_s / self.gait.stride_period_s
         self.steps += 1
         self._contact = (info_step.grf_n > CONTACT_THRESHOLD_N).astype(float)
+        alpha = sim.config.control_dt_s / self.gait.stride_period_s
+        self.stride_speed_mps += alpha * (sim.root_state()[1][0] - self.stride_speed_mps)
         reward, terms = self._reward(info_step)
         (x, z, pitch), _ = sim.root_state()
         fell = bool(z < FALL_HEIGHT_FRACTION * sim.body.leg_length_m
@@ -259,15 +298,21 @@ class ExoWalkEnv(gym.Env):
         stance = self.gait.in_stance(self.phase)
         loaded = self._contact > 0.5
         grf_bw = float(step.grf_n.sum()) / (mass * 9.81)
+        if self.reward_version >= 3:
+            speed = math.exp(-25.0 * (self.stride_speed_mps - self.speed_mps) ** 2)
+            pitch_ref = UPHILL_LEAN * max(math.radians(self.slope_deg), 0.0)
+        else:
+            speed = math.exp(-4.0 * (vx - self.speed_mps) ** 2)
+            pitch_ref = 0.0
         terms = {
             'pose': math.exp(-2.0 * float(np.sum((q - q_ref) ** 2))),
             'velocity': math.exp(-0.1 * float(np.sum((qd - qd_ref) ** 2))),
-            'speed': math.exp(-4.0 * (vx - self.speed_mps) ** 2),
-            'upright': math.exp(-10.0 * pitch ** 2),
+            'speed': speed,
+            'upright': math.exp(-10.0 * (pitch - pitch_ref) ** 2),
             'contact': float(np.mean(stance == loaded)),
             'grf': (math.exp(-4.0 * max(0.0, grf_bw - 1.3) ** 2) if loaded.any() else 0.0),
             'effort': math.exp(-0.05 * float(np.sum((step.bio_nm / mass) ** 2))),
             'moment': math.exp(-1.0 * float(np.sum(
                 (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2))),
         }
-        return sum(REWARD_WEIGHTS[k] * v for k, v in terms.items()), terms
+        return sum(self.reward_weights[k] * v for k, v in terms.items()), terms

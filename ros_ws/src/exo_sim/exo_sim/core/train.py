@@ -16,8 +16,10 @@ a finished run with more steps trains on in the last stage): stage 0 (p < 0.3): 
 ground, 1.0-1.4 m/s,
 size 0.4-0.6 (near-median body); stage 1 (p < 0.55): 0.8-1.7 m/s, slopes -5/0/+5, size 0.2-0.8;
 stage 2 (p < 1): the full task (0.65-2.0 m/s, five slopes, full body range); stage 3
-(p >= 1, only in a run resumed with more steps): the full task with -10 and +10 deg drawn
-twice as often. The pelvis support
+(1 <= p < 1.59, only in a run resumed with more steps): the full task with -10 and +10 deg drawn
+twice as often; stage 4 (p >= 1.59, i.e. from 6.36 M steps of a 4 M curriculum, where the
+shipped run switched to reward version 3): as stage 3, and a third of the episodes command a
+speed from the slowest 0.3 m/s of the range (0.65-0.95 m/s), which the policy tracked worst. The pelvis support
 (env.py) is annealed linearly from ``assist_start`` at p = 0 to 0 at p = ``assist_end_fraction``
 and is 0 afterwards, so the final policy trains without it.
 
@@ -37,7 +39,7 @@ import time
 
 import numpy as np
 
-from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, TaskRanges
+from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, REWARD_VERSION, TaskRanges
 from exo_sim.core.policy import save_policy, WalkPolicy
 
 STAGES = (
@@ -46,9 +48,13 @@ STAGES = (
     (1.0, FULL_RANGES),
     # beyond the curriculum length (a resumed, longer run): the full task with the steep
     # slopes drawn twice as often (they fail most)
+    (1.59, TaskRanges(speed_mps=FULL_RANGES.speed_mps,
+                      slopes_deg=(-10.0, -10.0, -5.0, 0.0, 5.0, 10.0, 10.0),
+                      size=FULL_RANGES.size)),
+    # stage 4: and more slow walking (0.65 m/s on slopes failed most in the walk table)
     (math.inf, TaskRanges(speed_mps=FULL_RANGES.speed_mps,
                           slopes_deg=(-10.0, -10.0, -5.0, 0.0, 5.0, 10.0, 10.0),
-                          size=FULL_RANGES.size)),
+                          size=FULL_RANGES.size, slow_fraction=1.0 / 3.0)),
 )
 
 
@@ -73,6 +79,7 @@ class TrainConfig:
     checkpoint_s: float = 300.0
     resume: bool = False
     curriculum_steps: int | None = None
+    reward_version: int = REWARD_VERSION
 
 
 def stage_for(p: float) -> tuple[int, TaskRanges]:
@@ -133,7 +140,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
     def make(i: int):
         def _f():
             env = ExoWalkEnv(STAGES[0][1], max_episode_steps=cfg.max_episode_steps,
-                             assist_scale=cfg.assist_start)
+                             assist_scale=cfg.assist_start,
+                             reward_version=cfg.reward_version)
             env.reset(seed=cfg.seed * 1000 + i)
             return env
         return _f
