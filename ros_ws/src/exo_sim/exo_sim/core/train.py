@@ -19,9 +19,9 @@ stage 2 (p < 1): the full task (0.65-2.0 m/s, five slopes, full body range); sta
 (1 <= p < 1.59, only in a run resumed with more steps): the full task with -10 and +10 deg drawn
 twice as often; stage 4 (p >= 1.59, i.e. from 6.36 M steps of a 4 M curriculum, where the
 shipped run switched to reward version 3): as stage 3, and a third of the episodes command a
-speed from the slowest 0.3 m/s of the range (0.65-0.95 m/s), which the policy tracked worst. The pelvis support
-(env.py) is annealed linearly from ``assist_start`` at p = 0 to 0 at p = ``assist_end_fraction``
-and is 0 afterwards, so the final policy trains without it.
+speed from the slowest 0.3 m/s of the range (0.65-0.95 m/s), which the policy tracked worst.
+The pelvis support (env.py) is annealed linearly from ``assist_start`` at p = 0 to 0 at
+p = ``assist_end_fraction`` and is 0 afterwards, so the final policy trains without it.
 
 The SB3 zip files are pickle-based and stay in the (gitignored) run folder; ``--resume`` reloads
 only checkpoints this training job wrote itself. Committed models are the safetensors export.
