@@ -149,3 +149,38 @@ def test_metadata_from_the_bag_parameter(setup):
     with pytest.raises(InputFileError, match='missing_bag'):
         EvaluatorNode(parameter_overrides=[Parameter('out_dir', value=str(tmp / 'o')),
                                            Parameter('bag', value=str(tmp / 'missing_bag'))])
+
+
+def test_device_joint_names_are_mapped(setup):
+    """With joint_names set like ecn_node's, streams with device names reach the aligner."""
+    import numpy as np
+    from sensor_msgs.msg import JointState
+    _, _, tmp = setup
+    names = ['lh', 'rh', 'lk', 'rk']
+    node = EvaluatorNode(parameter_overrides=[
+        Parameter('out_dir', value=str(tmp / 'out')), Parameter('figures', value=False),
+        Parameter('joint_names', value=names)])
+    CREATED.append(node)
+    msg = JointState()
+    msg.header.stamp.sec = 1
+    msg.name = ['rk', 'ankle', 'lh', 'lk', 'rh']  # any order, extra joints ignored
+    msg.position = [0.4, 9.0, 0.1, 0.3, 0.2]
+    msg.velocity = [4.0, 9.0, 1.0, 3.0, 2.0]
+    node._on_joint_state(msg)
+    assert node.aligner.n_joint_states == 1
+    np.testing.assert_array_equal(node.mapper.select(msg.name, msg.position),
+                                  [0.1, 0.2, 0.3, 0.4])
+    contract = JointState()
+    contract.name = ['hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_r']
+    contract.position = contract.velocity = [0.0] * 4
+    node._on_joint_state(contract)  # the contract names are not this device's: dropped
+    assert node.aligner.n_joint_states == 1
+
+
+def test_bad_joint_names_refused(setup):
+    from exo_eval.core.errors import ExoEvalError
+    _, _, tmp = setup
+    with pytest.raises(ExoEvalError, match='joint_names'):
+        EvaluatorNode(parameter_overrides=[
+            Parameter('out_dir', value=str(tmp / 'out')),
+            Parameter('joint_names', value=['a', 'a', 'b', 'c'])])

@@ -9,3 +9,4 @@ evaluator_node:
     idle_timeout_s: 5.0
     drain_s: 5.0
     figures: true
+    joint_names: [hip_flexion_l, hip_flexion_r, knee_flexion_l, knee_flexion_r]

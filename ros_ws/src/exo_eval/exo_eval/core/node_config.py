@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from exo_controller.core.features import JOINT_NAMES
 from exo_eval.core.errors import ExoEvalError
 
 
@@ -75,6 +76,8 @@ class EvaluatorConfig:
     :param drain_s: after the replay finished, end once nothing arrived for this long, s (or at
         once when every sample sent has its command).
     :param figures: also draw the PNG figures (matplotlib, slower).
+    :param joint_names: the names the streams use for hip_flexion_l, hip_flexion_r,
+        knee_flexion_l, knee_flexion_r (ecn_node's ``joint_names``; default the contract names).
     """
 
     out_dir: str
@@ -84,6 +87,7 @@ class EvaluatorConfig:
     idle_timeout_s: float = 5.0
     drain_s: float = 5.0
     figures: bool = True
+    joint_names: tuple[str, ...] = JOINT_NAMES
 
     def __post_init__(self) -> None:
         _check('out_dir', self.out_dir, bool(self.out_dir), 'an output folder')
@@ -93,6 +97,11 @@ class EvaluatorConfig:
         _check('idle_timeout_s', self.idle_timeout_s,
                _finite(self.idle_timeout_s) and self.idle_timeout_s > 0, '> 0 s')
         _check('drain_s', self.drain_s, _finite(self.drain_s) and self.drain_s >= 0, '>= 0 s')
+        names = tuple(self.joint_names)
+        _check('joint_names', list(names),
+               len(names) == len(JOINT_NAMES) and len(set(names)) == len(names)
+               and all(isinstance(n, str) and n for n in names),
+               f'{len(JOINT_NAMES)} distinct names for {list(JOINT_NAMES)}')
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
+from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.joint_map import JointMapper
 from exo_eval.core.alignment import StreamAligner
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial_metadata
@@ -57,6 +58,8 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'drain_s': (5.0, 'After replay/status says finished: end once every sample sent has its '
                      'command, or after this long without any message, s.'),
     'figures': (True, 'Also draw figures/*.png (matplotlib; adds a few seconds).'),
+    'joint_names': (list(JOINT_NAMES), 'Names the streams use for hip_flexion_l, hip_flexion_r, '
+                                       "knee_flexion_l, knee_flexion_r (ecn_node's joint_names)."),
 }
 
 
@@ -76,13 +79,13 @@ class EvaluatorNode(Node):
             out_dir=str(p['out_dir']), model_name=str(p['model_name']),
             delay_s=float(p['delay_s']), bag=str(p['bag']),
             idle_timeout_s=float(p['idle_timeout_s']), drain_s=float(p['drain_s']),
-            figures=bool(p['figures']))
+            figures=bool(p['figures']), joint_names=tuple(p['joint_names']))
         self.metadata: dict = {}
         if self.config.bag:
             doc = read_trial_metadata(self.config.bag)
             self.metadata = {k: doc[k] for k in METADATA_FIELDS if k in doc}
         self.aligner = StreamAligner()
-        self.mapper = JointMapper()
+        self.mapper = JointMapper(self.config.joint_names)
         self.replay_status: dict = {}
         self.finished = False
         self.exit_code = 0
