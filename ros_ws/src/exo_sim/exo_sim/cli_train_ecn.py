@@ -29,8 +29,8 @@ def add_parser(sub) -> None:
     p.add_argument('--policy', default='', help='human policy folder (default '
                    'models/human_policy)')
     p.add_argument('--hip-offset', default='0,0',
-                   help='hip angle offset range drawn per episode, rad: LO,HI (default 0,0 = '
-                   'none; e.g. -0.05,0.25 for the pelvis tilt of real data)')
+                   help='extra hip angle offset range drawn per episode, rad: LO,HI, added '
+                   'to the sensed (pelvis-relative) hip angle (default 0,0 = none)')
     p.add_argument('--no-mirror', action='store_true',
                    help='do not add the left/right mirrored copy of the data')
     p.add_argument('--smoke', action='store_true',

@@ -184,7 +184,8 @@ def collect_episode(spec: EpisodeSpec, policy: WalkPolicy | None, ecn: EcnPolicy
 
     The ECN runs inside :class:`EcnController` with ``delay_s = spec.delay_s`` (its 33rd
     input) and max torque 50 N*m; the simulator's actuation delay is ``spec.delay_s`` too.
-    The hip angles it sees (and the recorded features) include ``spec.hip_angle_offset_rad``.
+    The angles it sees (and the recorded features) are the sensed ones (hip relative to the
+    pelvis, :mod:`exo_sim.core.sensors`), hips plus ``spec.hip_angle_offset_rad``.
     """
     config = WalkConfig(speed_mps=spec.speed_mps, slope_deg=spec.slope_deg,
                         height_m=spec.height_m, mass_kg=spec.mass_kg,

@@ -44,6 +44,7 @@ from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, Episo
                                       mirror, TERRAIN_SLOPES_DEG)
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.runner import resolve_policy
+from exo_sim.core.sensors import PELVIS_TILT_RAD
 
 W_REG = 0.01
 
@@ -324,9 +325,10 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
         'speed_distribution_mps': 'normal(1.3, 0.35) clipped to [0.65, 2.0]',
         'body_size': 'uniform fraction between 53.6 kg/1.55 m and 97.1 kg/1.94 m',
         'delay_distribution_s': 'uniform(0, 0.15), every 4th episode 0.025',
+        'hip_angle_input': 'sensed hip angle = thigh vs pelvis (model hip + pelvis tilt '
+                           f'{PELVIS_TILT_RAD} rad, exo_sim.core.sensors), as in gait data',
         'hip_angle_offset_rad': f'uniform{tuple(cfg.hip_offset_range_rad)} per episode, both '
-                                'hips (sim hip angle is thigh vs upright trunk; real data '
-                                'thigh vs pelvis)',
+                                'hips, added to the sensed hip angle',
         'human_policy': {'path': str(policy_dir), 'sha256_policy_safetensors': policy_sha,
                          'training_steps': policy.card.get('training', {}).get('steps')},
         'input_scaling': 'standardized during training, folded into layer 1 at export',

@@ -20,6 +20,7 @@ from exo_sim.core.env import ExoWalkEnv, TaskRanges
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.policy import load_policy, WalkPolicy
+from exo_sim.core.sensors import sensed_angles
 from exo_sim.core.simulator import SimConfig
 
 DEFAULT_POLICY_NAME = 'human_policy'
@@ -57,7 +58,8 @@ class StepRecord:
     """State after one control step. Angles rad, velocities rad/s, torques N*m.
 
     :param time_s: simulated time since the start (or last reset).
-    :param angle_rad, velocity_rad_s: (6,) LEG_JOINTS order (flexion/dorsiflexion positive).
+    :param angle_rad, velocity_rad_s: (6,) LEG_JOINTS order (flexion/dorsiflexion positive);
+        sensed angles (hip relative to the pelvis, :mod:`exo_sim.core.sensors`).
     :param bio_nm, total_nm: (6,) LEG_JOINTS order. :param exo_nm: (4,) EXO_JOINTS order.
     :param pelvis_x_m, pelvis_vx_mps: forward position and velocity along the ground.
     :param grf_n: (2,) left, right normal force. :param fell: the human fell this step.
@@ -146,8 +148,11 @@ class SimRunner:
         self.env.set_exo_command(torque_nm)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Return the current (6,) angles rad and velocities rad/s."""
-        return self.env.sim.joint_angles(), self.env.sim.joint_velocities()
+        """Return the current (6,) sensed angles rad and velocities rad/s (LEG_JOINTS order).
+
+        Hip angles are relative to the pelvis (model angle + ``PELVIS_TILT_RAD``).
+        """
+        return sensed_angles(self.env.sim.joint_angles()), self.env.sim.joint_velocities()
 
     def step(self) -> StepRecord:
         """Advance one control step with the policy's action (zeros without a policy)."""
@@ -157,7 +162,7 @@ class SimRunner:
         sim = self.env.sim
         (x, _, _), (vx, _, _) = sim.root_state()
         st = self.env.last_info
-        return StepRecord(time_s=sim.time_s, angle_rad=sim.joint_angles(),
+        return StepRecord(time_s=sim.time_s, angle_rad=sensed_angles(sim.joint_angles()),
                           velocity_rad_s=sim.joint_velocities(), bio_nm=st.bio_nm,
                           total_nm=st.total_nm, exo_nm=st.exo_nm, pelvis_x_m=float(x),
                           pelvis_vx_mps=float(vx), grf_n=st.grf_n, fell=self.fell,
