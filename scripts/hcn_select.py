@@ -40,8 +40,13 @@ def export_checkpoint(run: Path, steps: int) -> Path:
     vecnorm = SimpleNamespace(obs_rms=SimpleNamespace(mean=np.array(state['obs_mean']),
                                                       var=np.array(state['obs_var'])),
                               clip_obs=10.0)
-    export_policy(model, vecnorm, folder, {'training': {'steps': steps,
-                                                        'checkpoint': f'ppo_{steps}.zip'}})
+    from exo_sim.core.train import stage_for
+    state = json.loads((run / 'train_state.json').read_text())
+    curriculum = int(state.get('curriculum_steps', state['total_steps']))
+    export_policy(model, vecnorm, folder, {'training': {
+        'steps': steps, 'seed': state.get('seed'), 'stage': stage_for(steps / curriculum)[0],
+        'curriculum_steps': curriculum, 'assist_scale_at_export': 0.0,
+        'checkpoint': f'{run}/checkpoints/ppo_{steps}.zip'}})
     return folder
 
 

@@ -87,3 +87,21 @@ def test_curriculum_anneals_assist_to_zero_and_ends_on_full_task():
     assert full.speed_mps == (0.65, 2.0) and set(full.slopes_deg) == {-10, -5, 0, 5, 10}
     assert set(stage_for(1.0)[1].slopes_deg) == {-10, -5, 0, 5, 10}
     assert stage_for(1.0)[1].size == (0.0, 1.0)
+
+
+def test_training_logs_of_resumed_jobs_are_joined_at_the_resume_point(tmp_path):
+    from exo_sim.core.errors import PolicyFileError
+    from exo_sim.core.publish import read_training_logs
+    header = 'steps,wall_s,episodes,mean_reward,mean_episode_s,fall_rate,stage,assist_scale,fps\n'
+    first = tmp_path / 'a.csv'
+    first.write_text(header + ''.join(f'{s},{s / 10},1,1,1,0,3,0,10\n'
+                                      for s in (100, 200, 300, 400)))
+    second = tmp_path / 'b.csv'  # resumed from the checkpoint at 200
+    second.write_text(header + ''.join(f'{s},{(s - 200) / 10},1,1,1,0,4,0,10\n'
+                                       for s in (250, 300, 350)))
+    rows = read_training_logs([first, second])
+    assert [int(r['steps']) for r in rows] == [100, 200, 250, 300, 350]
+    assert [int(r['steps']) for r in read_training_logs([first, second], 300)] == \
+        [100, 200, 250, 300]
+    with pytest.raises(PolicyFileError, match='no training log'):
+        read_training_logs([tmp_path / 'missing.csv'])

@@ -67,6 +67,11 @@ def _add_publish(sub) -> None:
     p.add_argument('--table', default=None, help='walk-table output folder (table.json)')
     p.add_argument('--command', required=True, help='training command(s), recorded verbatim')
     p.add_argument('--notes', default='', help='free text for the card')
+    p.add_argument('--policy-dir', default=None,
+                   help='exported policy to publish (default <run>/policy_latest)')
+    p.add_argument('--log', action='append', default=None,
+                   help='progress.csv of each job, oldest first (repeat; default '
+                   '<run>/progress.csv)')
     p.set_defaults(func=_run_publish)
 
 
@@ -77,7 +82,7 @@ def _run_publish(args) -> int:
     table = (json.loads((Path(args.table) / 'table.json').read_text()) if args.table
              else None)
     out = publish_policy(args.run, args.out, table=table, command=args.command,
-                         notes=args.notes)
+                         notes=args.notes, policy_dir=args.policy_dir, log_paths=args.log)
     print(f'publish-policy: {out}')
     return 0
 

@@ -27,24 +27,48 @@ def _versions() -> dict:
             'numpy': numpy.__version__}
 
 
+def read_training_logs(log_paths: list[Path], up_to_steps: int | None = None) -> list[dict]:
+    """Concatenate ``progress.csv`` files of consecutive runs, rows with steps <= up_to_steps.
+
+    A later file takes over at its first row: earlier rows at or beyond that step count (a
+    run that went on past the checkpoint the next run resumed from) are dropped.
+    """
+    rows: list[dict] = []
+    for path in log_paths:
+        new = list(csv.DictReader(open(path))) if Path(path).is_file() else []
+        if not new:
+            raise PolicyFileError(f'{path}: no training log')
+        first = int(new[0]['steps'])
+        rows = [r for r in rows if int(r['steps']) < first] + new
+    if up_to_steps is not None:
+        rows = [r for r in rows if int(r['steps']) <= up_to_steps]
+    return rows
+
+
 def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | None,
-                   command: str, notes: str = '') -> Path:
-    """Copy ``run_dir/policy_latest`` to ``out_dir`` and complete its card.
+                   command: str, notes: str = '', policy_dir: str | Path | None = None,
+                   log_paths: list[str | Path] | None = None) -> Path:
+    """Copy ``run_dir/policy_latest`` (or ``policy_dir``) to ``out_dir`` and complete its card.
 
     :param table: parsed table.json of a walk-table run (or None).
     :param command: the training command line(s), recorded verbatim.
-    :raises PolicyFileError: the run has no exported policy.
+    :param policy_dir: an exported policy to publish instead of ``policy_latest`` (e.g. a
+        checkpoint export of ``scripts/hcn_select.py``); the log is cut at its steps.
+    :param log_paths: the progress.csv files of every job that led to it, oldest first
+        (default: ``run_dir/progress.csv``).
+    :raises PolicyFileError: the run has no exported policy or no log.
     """
     run_dir, out_dir = Path(run_dir), Path(out_dir)
-    src = run_dir / 'policy_latest'
+    src = Path(policy_dir) if policy_dir is not None else run_dir / 'policy_latest'
     load_policy(src)  # validates
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src / WEIGHTS_FILE, out_dir / WEIGHTS_FILE)
     card = json.loads((src / CARD_FILE).read_text())
-    log_path = run_dir / 'progress.csv'
-    rows = list(csv.DictReader(open(log_path))) if log_path.is_file() else []
+    logs = [Path(p) for p in (log_paths or [run_dir / 'progress.csv'])]
+    steps = card.get('training', {}).get('steps') if policy_dir is not None else None
+    rows = read_training_logs(logs, steps)
     if not rows:
-        raise PolicyFileError(f'{log_path}: no training log')
+        raise PolicyFileError(f'{logs[-1]}: no training log rows')
     wall_s = 0.0
     prev = 0.0
     for r in rows:  # wall_s restarts at 0 in each resumed job
@@ -58,7 +82,8 @@ def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | No
         'total_env_steps': int(rows[-1]['steps']), 'wall_time_s': round(wall_s, 1),
         'control_rate_hz': 100.0, 'env_steps_per_second_mean': round(
             int(rows[-1]['steps']) / max(wall_s, 1e-9), 1),
-        'last_log_rows': rows[-5:], 'log_file': 'runs/hcn/progress.csv (not committed)',
+        'last_log_rows': rows[-5:],
+        'log_file': ', '.join(str(p) for p in logs) + ' (not committed)',
         'hardware': '1 CPU core (shared 2-core machine), torch 1 thread',
     })
     card['versions'] = _versions()
