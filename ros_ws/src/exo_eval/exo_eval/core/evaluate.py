@@ -202,6 +202,117 @@ def evaluate_trial(trial: Trial, predicted_torque_nm: np.ndarray, *, model_name:
                                 min_coverage=min_coverage, cycles=cycles)[0]
 
 
+@dataclass(frozen=True)
+class BatchArrays:
+    """Unrounded metrics of D predictions of one trial (what the records are built from).
+
+    Correlation columns (12): 0-3 torque per joint and 4-7 power per joint (JOINT_NAMES order),
+    8-11 the legs pooled in :data:`XCORR_KEYS` order (hip_torque, knee_torque, hip_power,
+    knee_power). Power columns (6): the 4 joints, then hip and knee with the legs pooled.
+
+    :param r0: (D, 12) zero-lag coefficients (lag-0 entry of the masked sums).
+    :param peak: (D, 12) peak coefficient within +/- max_lag_s.
+    :param lag_s: (D, 12) its lag, s (positive = the prediction lags the ground truth).
+    :param power: ``{'gt', 'pred'}`` -> (3, D, 6) = (MP, MPP, MNP) in W/kg, Eq. 3-5 over the
+        samples where both powers are valid.
+    :param n_valid: (D,) rows where both powers of all four joints are valid.
+    :param coverage: (D,) fraction of the expected ground-truth samples with a prediction.
+    """
+
+    r0: np.ndarray
+    peak: np.ndarray
+    lag_s: np.ndarray
+    power: dict[str, np.ndarray]
+    n_valid: np.ndarray
+    coverage: np.ndarray
+
+
+def batch_arrays(trial: Trial, predicted_torque_nm: Sequence[np.ndarray], *,
+                 delays_s: Sequence[float], max_lag_s: float = metrics.DEFAULT_MAX_LAG_S
+                 ) -> BatchArrays:
+    """Metric arrays of D predictions of one trial in one vectorized pass.
+
+    Signals are laid out joint-major, (D, 8, N) = 4 torque rows then 4 power rows per
+    prediction, so every reduction runs along contiguous memory and the reference is
+    transformed once for all D predictions.
+
+    :param predicted_torque_nm: D arrays (N, 4) in N*m, as applied (already delayed).
+    :param delays_s: D torque delays, s (set the expected gap of ``coverage``).
+    :raises ExoEvalError: count or shape mismatch, non-positive subject mass.
+    """
+    if len(predicted_torque_nm) != len(delays_s):
+        raise ExoEvalError(f'{len(predicted_torque_nm)} predictions but {len(delays_s)} delays')
+    n = len(trial.time_s)
+    n_joints = len(JOINT_NAMES)
+    n_pred = len(predicted_torque_nm)
+    if not (math.isfinite(trial.mass_kg) and trial.mass_kg > 0):
+        raise ExoEvalError(f'{trial.subject}/{trial.condition}: subject mass must be > 0 kg, '
+                           f'found {trial.mass_kg!r}')
+    mass_kg = float(trial.mass_kg)
+    velocity = np.asarray(trial.velocity_rad_s, dtype=np.float64).T             # (4, N)
+    # reference rows: ground-truth moment (NaN where not valid), then its power
+    ref_rows = np.empty((2 * n_joints, n))
+    np.copyto(ref_rows[:n_joints], np.asarray(trial.moment_nm_kg, dtype=np.float64).T)
+    np.copyto(ref_rows[:n_joints], np.nan, where=~np.asarray(trial.valid).T)
+    np.multiply(ref_rows[:n_joints], velocity, out=ref_rows[n_joints:])
+    # prediction rows: per-kg torque (N*m / kg), then its power
+    pred_rows = np.empty((n_pred, 2 * n_joints, n))
+    for i, pred in enumerate(predicted_torque_nm):
+        pred = np.asarray(pred, dtype=np.float64)
+        if pred.shape != (n, n_joints):
+            raise ExoEvalError(f'{trial.subject}/{trial.condition}: predicted torque has shape '
+                               f'{pred.shape}, expected ({n}, {n_joints})')
+        np.divide(pred.T, mass_kg, out=pred_rows[i, :n_joints])
+    np.multiply(pred_rows[:, :n_joints], velocity, out=pred_rows[:, n_joints:])
+
+    # rows 2k, 2k+1 are the left and right leg of one joint type and quantity, so pairs are
+    # summed to pool the legs; legs on their own axis share the shift, so their sums add up
+    max_lag = int(round(max_lag_s * SAMPLE_RATE_HZ))
+    n_lags = 2 * max_lag + 1
+    sums = metrics.lagged_sums(reference=ref_rows.reshape(4, 2, n),
+                               predicted=pred_rows.reshape(n_pred, 4, 2, n), max_lag=max_lag,
+                               center_axes=(-2, -1))                            # (6, D, 4, 2, L)
+    all_sums = np.empty((6, n_pred, 12, n_lags))
+    all_sums[:, :, :8] = sums.reshape(6, n_pred, 8, n_lags)
+    np.add(sums[:, :, :, 0], sums[:, :, :, 1], out=all_sums[:, :, 8:])
+    r = metrics.r_from_sums(all_sums)                                           # (D, 12, L)
+    peak, lag = metrics.peak_from_r(r)                                          # (D, 12)
+
+    # Eq. 3-5 over the samples where both powers are valid; columns: 4 joints, then hip, knee
+    # (legs pooled: positive and negative sums and counts of the two legs added)
+    gt_power = ref_rows[n_joints:]                                              # (4, N)
+    pred_power = pred_rows[:, n_joints:]                                        # (D, 4, N)
+    both = np.isfinite(gt_power) & np.isfinite(pred_power)                      # (D, 4, N)
+    n_valid = np.count_nonzero(both.all(axis=1), axis=-1)                      # (D,)
+    count = np.empty((n_pred, 6))
+    count[:, :4] = np.count_nonzero(both, axis=-1)
+    count[:, 4:] = count[:, 0:4:2] + count[:, 1:4:2]
+    power = {}
+    for who, power_arr in (('gt', gt_power), ('pred', pred_power)):
+        p = np.where(both, power_arr, 0.0)
+        pos = np.empty((n_pred, 6))
+        neg = np.empty((n_pred, 6))
+        pos[:, :4] = np.maximum(p, 0.0).sum(axis=-1)
+        neg[:, :4] = np.minimum(p, 0.0, out=p).sum(axis=-1)
+        pos[:, 4:] = pos[:, 0:4:2] + pos[:, 1:4:2]
+        neg[:, 4:] = neg[:, 0:4:2] + neg[:, 1:4:2]
+        with np.errstate(invalid='ignore', divide='ignore'):
+            mpp, mnp = pos / count, neg / count                                # /n: all samples
+        power[who] = np.stack([mpp + mnp, mpp, mnp])                            # (3, D, 6)
+
+    # coverage: ground-truth samples after the expected gap (warm-up + delay) with a prediction
+    gt_ok = np.isfinite(ref_rows[:n_joints])                                    # (4, N)
+    pred_ok = np.isfinite(pred_rows[:, :n_joints])                              # (D, 4, N)
+    coverage = np.zeros(n_pred)
+    for i, delay in enumerate(delays_s):
+        skip = min(n, HISTORY_LEN - 1 + delay_samples(delay))
+        expected = gt_ok[:, skip:]
+        n_expected = np.count_nonzero(expected)
+        if n_expected:
+            coverage[i] = np.count_nonzero(expected & pred_ok[i, :, skip:]) / n_expected
+    return BatchArrays(r[..., max_lag], peak, lag, power, n_valid, coverage)
+
+
 def evaluate_trial_batch(trial: Trial, predicted_torque_nm: Sequence[np.ndarray], *,
                          model_name: str, delays_s: Sequence[float],
                          max_lag_s: float = metrics.DEFAULT_MAX_LAG_S,
@@ -209,75 +320,22 @@ def evaluate_trial_batch(trial: Trial, predicted_torque_nm: Sequence[np.ndarray]
                          cycles: tuple[np.ndarray, np.ndarray] | None = None) -> list[dict]:
     """Evaluate several predictions of one trial at once (e.g. one per torque delay).
 
-    Gives the same records as :func:`evaluate_trial` on each, in one vectorized pass (the
-    reference spectra are computed once).
+    Gives the same records as :func:`evaluate_trial` on each, in one vectorized pass
+    (:func:`batch_arrays`; the reference spectra are computed once).
 
     :param predicted_torque_nm: D arrays (N, 4) in N*m, as applied (already delayed).
     :param delays_s: D torque delays, s, one per prediction.
     """
-    if len(predicted_torque_nm) != len(delays_s):
-        raise ExoEvalError(f'{len(predicted_torque_nm)} predictions but {len(delays_s)} delays')
+    arrays = batch_arrays(trial, predicted_torque_nm, delays_s=delays_s, max_lag_s=max_lag_s)
     n = len(trial.time_s)
-    n_joints = len(JOINT_NAMES)
-    preds = np.asarray(predicted_torque_nm, dtype=np.float64)
-    if preds.ndim != 3 or preds.shape[1:] != (n, n_joints):
-        raise ExoEvalError(f'{trial.subject}/{trial.condition}: predicted torque has shape '
-                           f'{preds.shape[1:]}, expected ({n}, {n_joints})')
-    if not (math.isfinite(trial.mass_kg) and trial.mass_kg > 0):
-        raise ExoEvalError(f'{trial.subject}/{trial.condition}: subject mass must be > 0 kg, '
-                           f'found {trial.mass_kg!r}')
-    velocity = np.asarray(trial.velocity_rad_s, dtype=np.float64)
-    gt = np.where(trial.valid, trial.moment_nm_kg, np.nan)                      # (N, 4)
-    gt_power = metrics.power_w_kg(gt, velocity)
-    pred = preds / float(trial.mass_kg)                                         # (D, N, 4)
-    pred_power = metrics.power_w_kg(pred, velocity)
-
-    # rows: 4 torque rows then 4 power rows (JOINT_NAMES order); rows 2k, 2k+1 are the left and
-    # right leg of one joint type and quantity, so pairs are summed / reshaped to pool the legs
-    ref_rows = np.concatenate([gt, gt_power], axis=1).T                         # (8, N)
-    pred_rows = np.concatenate([pred, pred_power], axis=2).transpose(0, 2, 1)   # (D, 8, N)
-    max_lag = int(round(max_lag_s * SAMPLE_RATE_HZ))
-    # legs on their own axis, sharing the shift, so their sums add up to the pooled sums
-    sums = metrics.lagged_sums(reference=ref_rows.reshape(4, 2, n),
-                               predicted=pred_rows.reshape(-1, 4, 2, n), max_lag=max_lag,
-                               center_axes=(-2, -1))                            # (6, D, 4, 2, L)
-    sums = np.concatenate([sums.reshape(6, -1, 8, 2 * max_lag + 1), sums.sum(axis=3)],
-                          axis=2)                                               # (6, D, 12, L)
-    r = metrics.r_from_sums(sums)                                               # (D, 12, L)
-    r0 = r[..., max_lag]
-    peak, lag = metrics.peak_from_r(r)                                          # (D, 12)
-
-    # Eq. 3-5 over the samples where both powers are valid; columns: 4 joints, then hip, knee
-    # (legs pooled: positive and negative sums and counts of the two legs added)
-    both = np.isfinite(gt_power)[None] & np.isfinite(pred_power)                # (D, N, 4)
-    count = np.count_nonzero(both, axis=1).astype(np.float64)                  # (D, 4)
-    count = np.concatenate([count, count[:, 0::2] + count[:, 1::2]], axis=1)   # (D, 6)
-    pw = {}
-    for who, power_arr in (('gt', np.broadcast_to(gt_power, pred_power.shape)),
-                           ('pred', pred_power)):
-        p = np.where(both, power_arr, 0.0)
-        pos = np.maximum(p, 0.0).sum(axis=1)
-        neg = np.minimum(p, 0.0).sum(axis=1)
-        pos = np.concatenate([pos, pos[:, 0::2] + pos[:, 1::2]], axis=1)
-        neg = np.concatenate([neg, neg[:, 0::2] + neg[:, 1::2]], axis=1)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            mpp, mnp = pos / count, neg / count                                # /n: all samples
-        pw[who] = np.stack([mpp + mnp, mpp, mnp])                               # (3, D, 6)
-
-    gt_ok = np.isfinite(gt)
-    pred_ok = np.isfinite(pred)
     if cycles is None:
         cycles = trial_cycles(trial)
     n_cycles = {'left': int(cycles[0].shape[0]), 'right': int(cycles[1].shape[0])}
-    r0_l, peak_l, lag_l = _py(r0), _py(peak), _py(lag)
-    pw_l = {who: _py(v) for who, v in pw.items()}
+    r0_l, peak_l, lag_l = _py(arrays.r0), _py(arrays.peak), _py(arrays.lag_s)
+    pw_l = {who: _py(v) for who, v in arrays.power.items()}
     records = []
     for i, delay in enumerate(delays_s):
-        skip = min(n, HISTORY_LEN - 1 + delay_samples(delay))
-        expected = gt_ok[skip:]
-        n_expected = int(expected.sum())
-        coverage = float((expected & pred_ok[i, skip:]).sum() / n_expected) if n_expected \
-            else 0.0
+        coverage = float(arrays.coverage[i])
         r0_i, peak_i, lag_i = r0_l[i], peak_l[i], lag_l[i]
 
         def pstats(col: int, i: int = i) -> dict:
@@ -295,7 +353,7 @@ def evaluate_trial_batch(trial: Trial, predicted_torque_nm: Sequence[np.ndarray]
             'model_role': model_role(trial.condition, model_name),
             'delay_s': clean_number(delay),
             'n_samples': int(n),
-            'n_valid': int(both[i].all(axis=1).sum()),
+            'n_valid': int(arrays.n_valid[i]),
             'coverage': clean_number(coverage),
             'incomplete': bool(coverage < min_coverage),
             'n_cycles': dict(n_cycles),

@@ -3,7 +3,9 @@
 :func:`predict_torque_nm` builds every 33-feature window of a 100 Hz trial with
 :func:`exo_controller.core.features.build_feature_windows`, runs the model's torch network once
 on the whole batch in float64 under ``torch.no_grad()``, scales by the model's max torque and
-clamps exactly as :func:`exo_controller.core.safety.clamp_torque`. For rows ``i >= 3`` the result
+clamps exactly as :func:`exo_controller.core.safety.clamp_torque`. The network's layers are
+applied as in-place ``addmm`` / activation calls (:func:`forward_normalized`), bit for bit the
+module's forward without its per-call dispatch and temporaries. For rows ``i >= 3`` the result
 equals what :meth:`exo_controller.core.controller.EcnController.step` returns for the same
 samples fed one by one at 100 Hz (tested to 1e-9), including the zero torque the controller
 commands for 4 samples after a non-finite or out-of-range kinematics sample.
@@ -31,6 +33,7 @@ from exo_controller.core.features import (ANGLE_LIMITS_RAD, DEFAULT_DELAY_S, HIS
                                           JOINT_NAMES, SAMPLE_RATE_HZ, VELOCITY_LIMIT_RAD_S,
                                           build_feature_windows)
 from exo_controller.core.model_io import LoadedModel
+from exo_controller.core.network import EcnMlp
 from exo_controller.core.safety import clamp_torque
 
 from exo_eval.core.trial import Trial
@@ -40,14 +43,59 @@ _ANGLE_HIGH = np.array([ANGLE_LIMITS_RAD[j][1] for j in JOINT_NAMES])
 
 
 def samples_in_range(angle_rad: np.ndarray, velocity_rad_s: np.ndarray) -> np.ndarray:
-    """(N,) bool: vectorized :func:`exo_controller.core.features.sample_in_range` per row."""
+    """(N,) bool: vectorized :func:`exo_controller.core.features.sample_in_range` per row.
+
+    NaN fails every comparison and the limits are finite, so the range tests alone also reject
+    non-finite samples.
+    """
     angle = np.asarray(angle_rad, dtype=np.float64)
     velocity = np.asarray(velocity_rad_s, dtype=np.float64)
     with np.errstate(invalid='ignore'):
-        ok = np.all(np.isfinite(angle), axis=1) & np.all(np.isfinite(velocity), axis=1)
-        ok &= np.all((angle >= _ANGLE_LOW) & (angle <= _ANGLE_HIGH), axis=1)
-        ok &= np.all(np.abs(velocity) <= VELOCITY_LIMIT_RAD_S, axis=1)
-    return ok
+        ok = (angle >= _ANGLE_LOW) & (angle <= _ANGLE_HIGH)
+        ok &= np.abs(velocity) <= VELOCITY_LIMIT_RAD_S
+    return ok.all(axis=1)
+
+
+def _layers(network: torch.nn.Module) -> list[tuple[torch.Tensor, torch.Tensor, str]] | None:
+    """(weight, bias, activation) per Linear of an EcnMlp-shaped Sequential, else None."""
+    seq = getattr(network, 'net', None)
+    if type(network).forward is not EcnMlp.forward or not isinstance(seq, torch.nn.Sequential):
+        return None
+    modules = list(seq)
+    if len(modules) % 2:
+        return None
+    layers = []
+    for linear, act in zip(modules[0::2], modules[1::2]):
+        if type(linear) is not torch.nn.Linear or linear.bias is None or \
+                type(act) not in (torch.nn.ReLU, torch.nn.Tanh):
+            return None
+        layers.append((linear.weight, linear.bias,
+                       'relu' if type(act) is torch.nn.ReLU else 'tanh'))
+    return layers
+
+
+def forward_normalized(network: torch.nn.Module, features: np.ndarray) -> np.ndarray:
+    """Return the network's (B, 4) normalized torques for (B, 33) float64 features (no_grad).
+
+    An :class:`~exo_controller.core.network.EcnMlp` runs as ``addmm(bias, x, weight.T)``
+    followed by in-place ReLU/tanh per layer: the same ATen kernels ``nn.Linear`` calls for a
+    2-D input, so the result equals ``network(features)`` bit for bit (tested), minus the
+    module dispatch and one temporary per activation. Other modules are called as they are.
+    """
+    x = torch.from_numpy(features)
+    with torch.no_grad():
+        layers = _layers(network)
+        if layers is None or x.dtype != torch.float64 or x.dim() != 2:
+            return network(x).numpy()
+        for weight, bias, act in layers:
+            if weight.dtype != x.dtype:
+                return network(torch.from_numpy(features)).numpy()
+            x = torch.addmm(bias, x, weight.t())
+            if act == 'relu':
+                x.relu_()
+            else:
+                x.tanh_()
+    return x.numpy()
 
 
 def predict_torque_nm_arrays(model: LoadedModel, angle_rad: np.ndarray,
@@ -64,20 +112,23 @@ def predict_torque_nm_arrays(model: LoadedModel, angle_rad: np.ndarray,
     velocity = np.asarray(velocity_rad_s, dtype=np.float64)
     n = angle.shape[0]
     ok = samples_in_range(angle, velocity)
-    # non-finite inputs would poison nothing but their own rows; zero them before the network
-    safe_angle = np.where(ok[:, None], angle, 0.0)
-    safe_velocity = np.where(ok[:, None], velocity, 0.0)
-    features = build_feature_windows(safe_angle, safe_velocity, network_delay_s)
-    with torch.no_grad():
-        normalized = model.network(torch.from_numpy(features)).numpy()
+    all_ok = bool(ok.all())
+    if not all_ok:
+        # non-finite inputs would poison nothing but their own rows; zero them first
+        angle = np.where(ok[:, None], angle, 0.0)
+        velocity = np.where(ok[:, None], velocity, 0.0)
+    features = build_feature_windows(angle, velocity, network_delay_s)
+    normalized = forward_normalized(model.network, features)
     max_torque = model.max_torque_nm
-    torque = clamp_torque(normalized * max_torque, max_torque)
-    # a bad sample clears the controller's history: zero until 4 good samples follow it
-    bad = (~ok).astype(np.int64)
-    cum = np.concatenate([[0], np.cumsum(bad)])
-    lo = np.maximum(np.arange(n) - (HISTORY_LEN - 1), 0)
-    bad_window = (cum[np.arange(n) + 1] - cum[lo]) > 0
-    torque[bad_window] = 0.0
+    normalized *= max_torque
+    torque = clamp_torque(normalized, max_torque)
+    if not all_ok:
+        # a bad sample clears the controller's history: zero until 4 good samples follow it
+        bad = (~ok).astype(np.int64)
+        cum = np.concatenate([[0], np.cumsum(bad)])
+        lo = np.maximum(np.arange(n) - (HISTORY_LEN - 1), 0)
+        bad_window = (cum[np.arange(n) + 1] - cum[lo]) > 0
+        torque[bad_window] = 0.0
     torque[:HISTORY_LEN - 1] = warmup_fill
     return torque
 

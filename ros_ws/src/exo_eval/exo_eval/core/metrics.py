@@ -143,8 +143,9 @@ def lagged_sums(*, reference: np.ndarray, predicted: np.ndarray, max_lag: int,
 
     Vectorized: when the valid samples of every row form one contiguous run in both inputs
     (the usual case: NaN only at the start of a delayed prediction), the counts and plain sums
-    come from cumulative sums and only the cross term from FFTs; otherwise all six sums come
-    from FFTs of the masked moments. Both give the same numbers (tested against a loop).
+    are differences of prefix sums (O(N + lags) per row) and only the cross term comes from
+    FFTs; otherwise all six sums come from FFTs of the masked moments. Both agree with a plain
+    loop over the pairs to ~1e-13 relative (tests/unit/test_metrics_fast.py).
 
     :param reference: (..., N) signals; non-finite samples are masked.
     :param predicted: (..., N), broadcastable against ``reference`` (e.g. ``reference`` (S, N)
@@ -174,14 +175,16 @@ def lagged_sums(*, reference: np.ndarray, predicted: np.ndarray, max_lag: int,
         # spectra at each input's own shape (a broadcast reference is transformed once)
         fx = sp_fft.rfft(x, nfft, axis=-1)
         fy = sp_fft.rfft(y, nfft, axis=-1)
-        full = sp_fft.irfft(np.conj(fx) * fy, nfft, axis=-1, overwrite_x=True)
-        sxy = np.concatenate([full[..., nfft - max_lag:], full[..., :max_lag + 1]], axis=-1)
-        flat = [np.broadcast_to(v, shape[:-1] + v.shape[-1:]).reshape(-1, v.shape[-1])
-                for v in (x, y)]
-        bounds = [np.broadcast_to(v, shape[:-1]).reshape(-1) for v in (ax, bx, ay, by)]
-        sums = _run_sums(flat[0], flat[1], *bounds, np.arange(-max_lag, max_lag + 1))
-        sums = sums.reshape((5,) + shape[:-1] + (n_lags,))
-        return np.concatenate([sums, np.broadcast_to(sxy, shape[:-1] + (n_lags,))[None]])
+        if fy.shape[:-1] == shape[:-1]:
+            fy *= np.conj(fx)
+        else:
+            fy = np.conj(fx) * fy
+        full = sp_fft.irfft(fy, nfft, axis=-1, overwrite_x=True)
+        sums = np.empty((6,) + shape[:-1] + (n_lags,))
+        sums[5, ..., :max_lag] = full[..., nfft - max_lag:]
+        sums[5, ..., max_lag:] = full[..., :max_lag + 1]
+        _run_sums(x, y, ax, bx, ay, by, np.arange(-max_lag, max_lag + 1), out=sums[:5])
+        return sums
     return _sums_fft(x, mx, y, my, max_lag, nfft)
 
 
@@ -198,8 +201,7 @@ def _shifted(signal: np.ndarray, center_axes: tuple[int, ...]
     value = np.where(mask, signal, 0.0)
     count = np.maximum(np.count_nonzero(mask.reshape(flat_shape), axis=-1), 1)
     mean = value.reshape(flat_shape).sum(axis=-1) / count
-    value -= mean.reshape(mean.shape + (1,) * k)
-    value *= mask
+    np.subtract(value, mean.reshape(mean.shape + (1,) * k), out=value, where=mask)
     return value, mask
 
 
@@ -215,53 +217,49 @@ def _single_run(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _run_sums(x: np.ndarray, y: np.ndarray, ax: np.ndarray, bx: np.ndarray, ay: np.ndarray,
-              by: np.ndarray, lags: np.ndarray) -> np.ndarray:
-    """(n, sum x, sum y, sum x^2, sum y^2) per lag for (R, N) rows with run masks.
+              by: np.ndarray, lags: np.ndarray, out: np.ndarray) -> None:
+    """Write (n, sum x, sum y, sum x^2, sum y^2) per lag into ``out`` (5, <broadcast>, L).
 
-    ``x`` is zero outside [ax, bx), ``y`` outside [ay, by); the pairs valid at lag k are
-    t in [max(ax, ay - k), min(bx, by - k)), and the y samples paired with them are t + k.
+    ``x`` (..., N) is zero outside [ax, bx), ``y`` outside [ay, by) (bounds of shape ``...``,
+    the two broadcastable); the pairs valid at lag k are t in [max(ax, ay - k),
+    min(bx, by - k)), and the y samples paired with them are t + k. Interval sums are
+    differences of prefix sums of the (already centred) values and their squares.
     """
-    lo = np.maximum(ax[:, None], ay[:, None] - lags[None, :])
-    hi = np.maximum(np.minimum(bx[:, None], by[:, None] - lags[None, :]), lo)     # (R, L)
-    xs = _interval_sums(np.stack([x, x * x]), lo, hi)
-    ys = _interval_sums(np.stack([y, y * y]), lo + lags[None, :], hi + lags[None, :])
-    return np.stack([(hi - lo).astype(np.float64), xs[0], ys[0], xs[1], ys[1]])
+    lo = np.maximum(ax[..., None], ay[..., None] - lags)
+    hi = np.maximum(np.minimum(bx[..., None], by[..., None] - lags), lo)          # (..., L)
+    out[0] = hi - lo
+    out[1], out[3] = _interval_sums(x, lo, hi)
+    out[2], out[4] = _interval_sums(y, lo + lags, hi + lags)
 
 
 def _interval_sums(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Sum ``values[q, r, lo[r, k]:hi[r, k]]`` into (Q, R, L), without a full cumulative sum.
+    """(sum, sum of squares) of ``values[..., lo:hi]`` per interval, shape (2, <broadcast>, L).
 
-    Every interval of a row contains the core [max_k lo, min_k hi); the core is summed once and
-    the few samples between it and each interval's ends are added from short cumulative sums.
-    Rows whose intervals share no core (very short signals) use a full cumulative sum.
+    ``values`` (..., N) broadcasts against the leading axes of ``lo``/``hi`` (..., L); a
+    broadcast input is summed once per distinct row. Each interval sum is the row total minus
+    the few samples before ``lo`` and from ``hi`` on (short prefix sums from either end), so
+    no long running sum loses precision; when the excluded ends are long (short signals) a
+    full prefix sum is used.
     """
-    q, rows, n = values.shape
-    core_lo = lo.max(axis=1)
-    core_hi = hi.min(axis=1)
-    width = int(max((core_lo - lo.min(axis=1)).max(initial=0),
-                    (hi.max(axis=1) - core_hi).max(initial=0)))
-    if np.any(core_lo > core_hi) or width > n // 4:
-        cum = np.zeros((q, rows, n + 1))
-        np.cumsum(values, axis=-1, out=cum[..., 1:])
-        r = np.arange(rows)[:, None]
-        return cum[:, r, hi] - cum[:, r, lo]
-    idx = np.arange(n)
-    in_core = (idx >= core_lo[:, None]) & (idx < core_hi[:, None])                 # (R, N)
-    core = np.einsum('qrn,rn->qr', values, in_core.astype(np.float64))
-    j = np.arange(width)
-    r = np.arange(rows)[:, None]
-    # left: samples core_lo - 1, core_lo - 2, ... (nearest first), summed cumulatively
-    left_idx = core_lo[:, None] - 1 - j[None, :]
-    left = np.where(left_idx >= 0, values[:, r, np.clip(left_idx, 0, n - 1)], 0.0)
-    right_idx = core_hi[:, None] + j[None, :]
-    right = np.where(right_idx < n, values[:, r, np.clip(right_idx, 0, n - 1)], 0.0)
-    left_cum = np.concatenate([np.zeros((q, rows, 1)), np.cumsum(left, axis=-1)], axis=-1)
-    right_cum = np.concatenate([np.zeros((q, rows, 1)), np.cumsum(right, axis=-1)], axis=-1)
-    extra_left = np.take_along_axis(left_cum, np.broadcast_to(
-        (core_lo[:, None] - lo)[None], (q,) + lo.shape), axis=-1)
-    extra_right = np.take_along_axis(right_cum, np.broadcast_to(
-        (hi - core_hi[:, None])[None], (q,) + hi.shape), axis=-1)
-    return core[..., None] + extra_left + extra_right
+    n = values.shape[-1]
+    lead = (1,) * (lo.ndim - values.ndim)
+    lo, hi = lo[None], hi[None]
+    width = int(max(lo.max(initial=0), (n - hi).max(initial=0)))
+    if 2 * width >= n:
+        moments = np.stack([values, values * values]).reshape((2,) + lead + values.shape)
+        cum = np.zeros(moments.shape[:-1] + (n + 1,))
+        np.cumsum(moments, axis=-1, out=cum[..., 1:])
+        return np.take_along_axis(cum, hi, axis=-1) - np.take_along_axis(cum, lo, axis=-1)
+    total = np.stack([values.sum(axis=-1), np.einsum('...i,...i->...', values, values)])
+    ends = np.stack([values[..., :width], values[..., n - width:][..., ::-1]])  # (2, ..., W)
+    cum = np.zeros((2, 2) + values.shape[:-1] + (width + 1,))   # (end, moment, ..., W + 1)
+    np.cumsum(ends, axis=-1, out=cum[:, 0, ..., 1:])
+    np.cumsum(ends * ends, axis=-1, out=cum[:, 1, ..., 1:])
+    cum = cum.reshape((2, 2) + lead + values.shape[:-1] + (width + 1,))
+    # cum[0][j] = sum of the first j samples, cum[1][j] = sum of the last j samples
+    return (total.reshape((2,) + lead + total.shape[1:])[..., None]
+            - np.take_along_axis(cum[0], lo, axis=-1)
+            - np.take_along_axis(cum[1], n - hi, axis=-1))
 
 
 def _sums_fft(x: np.ndarray, mx: np.ndarray, y: np.ndarray, my: np.ndarray, max_lag: int,
