@@ -7,8 +7,10 @@ contract names (speed does not depend on the weights).
 
 - ``offline_samples_per_s``: sample evaluations (trial x delay x sample) per second of inference
   plus metrics, from :func:`exo_eval.core.evaluate.evaluate_trials` on the in-memory trials with
-  the CLI's default torque delays and no profiles; median over repeats (wall time; the detail
-  also gives samples per process CPU second, less sensitive to a shared machine).
+  the CLI's default torque delays and no profiles; one untimed warm-up run (first-call costs:
+  torch kernels, FFT plans), then the median over repeats (wall time; the detail also gives
+  samples per process CPU second, less sensitive to a shared machine, and the 1-minute load
+  average before and after the timed runs).
   ``python -m exo_eval.bench_evaluate`` measures the same path (best of repeats).
 - ``paper_study_s``: wall time of the command ``exo-eval evaluate --bags DIR --models DIR
   --no-figures --quiet --out DIR`` on the 81 bags (process start, bag reading, inference, metrics
@@ -18,6 +20,7 @@ contract names (speed does not depend on the weights).
 from __future__ import annotations
 
 import cProfile
+import os
 import pstats
 import subprocess
 import tempfile
@@ -30,6 +33,8 @@ from bench.stats import median
 SUBJECTS = 9
 TRIAL_S = 20.0
 REPEATS = 3
+#: Timed in-process runs (each about 0.3-0.6 s; a median of more runs is steadier when shared).
+INPROCESS_REPEATS = 7
 TARGET_SAMPLES_PER_S = 1e6
 DEFAULT_DELAYS_S = (0.0, 0.05, 0.1, 0.15)
 
@@ -73,15 +78,20 @@ def run(repeats: int = REPEATS) -> dict:
     progress(f'offline: wrote {len(trials)} bags of {TRIAL_S:g} s in '
              f'{time.monotonic() - t0:.1f} s')
     rates, cpu_rates, n_evals = [], [], 0
-    for r in range(repeats):
+    evaluate_trials(trials, models_dir=models, delays_s=DEFAULT_DELAYS_S, with_profiles=False)
+    load_before = os.getloadavg()[0]
+    inprocess_repeats = max(repeats, INPROCESS_REPEATS)
+    for r in range(inprocess_repeats):
         cpu0 = time.process_time()
         result = evaluate_trials(trials, models_dir=models, delays_s=DEFAULT_DELAYS_S,
                                  with_profiles=False)
         cpu_rates.append(result.n_sample_evaluations / (time.process_time() - cpu0))
         rates.append(result.samples_per_s)
         n_evals = result.n_sample_evaluations
-        progress(f'offline in-process {r + 1}/{repeats}: {result.samples_per_s:,.0f} samples/s '
+        progress(f'offline in-process {r + 1}/{inprocess_repeats}: '
+                 f'{result.samples_per_s:,.0f} samples/s '
                  f'({n_evals} sample evaluations in {result.compute_s:.2f} s)')
+    load_after = os.getloadavg()[0]
     read_s, profile = _read_and_profile(trials, bags, models)
     progress(f'offline: reading the {len(trials)} bags took {read_s:.1f} s')
     walls = []
@@ -102,6 +112,8 @@ def run(repeats: int = REPEATS) -> dict:
                 'sample_evaluations_per_run': n_evals,
                 'samples_per_s_runs': [round(x) for x in rates],
                 'samples_per_cpu_s_median': round(median(cpu_rates)),
+                'warmup_runs': 1,
+                'load_average_1m_timed_runs': [round(load_before, 2), round(load_after, 2)],
                 'paper_study_command': ' '.join(command[:2]) + ' --bags BAGS --models MODELS '
                                                                '--no-figures --quiet --out OUT',
                 'paper_study_s_runs': [round(w, 2) for w in walls],

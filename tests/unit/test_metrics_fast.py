@@ -89,6 +89,12 @@ def test_prefix_sum_path_equals_loop(n):
     assert_sums_close(fast, reference_lagged_sums(pred, ref, 7, 1))
     fast = metrics.lagged_sums(reference=ref, predicted=pred, max_lag=0)
     assert_sums_close(fast, reference_lagged_sums(ref, pred, 0, 1))
+    # a size-1 axis broadcast against several predictions, and plain 1-D signals
+    one = ref[:1, 0]
+    fast = metrics.lagged_sums(reference=one, predicted=pred[:, 0, 0], max_lag=9)
+    assert_sums_close(fast, reference_lagged_sums(one, pred[:, 0, 0], 9, 1))
+    fast = metrics.lagged_sums(reference=ref[0, 0], predicted=pred[2, 0, 0], max_lag=9)
+    assert_sums_close(fast, reference_lagged_sums(ref[0, 0], pred[2, 0, 0], 9, 1))
 
 
 def test_fft_path_equals_loop():
