@@ -1,4 +1,8 @@
-"""``exo-sim`` command line: ``train-hcn`` (PPO human policy) and ``walk`` (one simulated trial).
+"""``exo-sim`` command line: simulation, human policy, ECN and MCN training.
+
+Subcommands: ``train-hcn`` (PPO human policy), ``publish-policy``, ``train-ecn``, ``walk`` (one
+simulated trial), ``walk-table``, ``train-mcn`` and ``mcn-check`` (musculoskeletal tier,
+docs/musculoskeletal.md).
 
 Examples::
 
@@ -93,9 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True)
     _add_train(sub)
     _add_publish(sub)
-    from exo_sim import cli_train_ecn, cli_walk
+    from exo_sim import cli_mcn, cli_train_ecn, cli_walk
     cli_train_ecn.add_parser(sub)
     cli_walk.add_parser(sub)
+    cli_mcn.add_parser(sub)
     return parser
 
 
