@@ -258,6 +258,14 @@ def _notes(results: dict) -> str:
         notes.append(f"offline: reading the {off.get('trials')} bags takes "
                      f"{off.get('read_all_bags_s')} s of the study's wall time; inside "
                      f'evaluate_trials: {top}.')
+    if off.get('samples_per_s_runs'):
+        runs = off['samples_per_s_runs']
+        load = off.get('load_average_1m_timed_runs') or []
+        notes.append(f"offline throughput runs: {min(runs):,.0f} to {max(runs):,.0f} samples/s "
+                     f"({len(runs)} timed runs after {off.get('warmup_runs', 0)} warm-up); "
+                     f"{off.get('samples_per_cpu_s_median', 0):,.0f} samples per CPU second; "
+                     f"load average (1 min) before/after the timed runs: "
+                     f"{', '.join(str(v) for v in load) or 'not recorded'}.")
     if not notes:
         return ''
     return '\nNotes:\n\n' + '\n'.join(f'- {n}' for n in notes) + '\n'
