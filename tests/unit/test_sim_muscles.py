@@ -145,6 +145,19 @@ def test_torque_map_scales_with_strength():
     assert np.allclose(bl, bs * ratio, rtol=1e-9, atol=1e-9)
 
 
+def test_fmax_scale_scales_the_torque_map_and_the_strength(median):
+    strong = MuscleModel(median.body, muscle_options=MuscleOptions(fmax_scale=1.5))
+    q, qd = np.array([0.3, -0.2, 0.6, 0.2, 0.05, -0.1]), np.array([-1.0, 2, -3, 0.5, 1, -2])
+    l1, b1 = median.torque_map(q, qd)
+    l2, b2 = strong.torque_map(q, qd)
+    assert np.allclose(l2, 1.5 * l1, rtol=1e-9, atol=1e-9)
+    assert np.allclose(b2, 1.5 * b1, rtol=1e-9, atol=1e-9)
+    assert strong.strength_scale == pytest.approx(1.5 * median.strength_scale, rel=1e-12)
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(MuscleModelError, match='fmax_scale'):
+            MuscleOptions(fmax_scale=bad)
+
+
 def test_muscles_can_produce_the_reference_walking_moments(median):
     gait = ReferenceLibrary().gait(1.2, median.body.leg_length_m)
     prof = gait.profiles(21)

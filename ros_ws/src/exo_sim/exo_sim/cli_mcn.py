@@ -1,10 +1,11 @@
-"""``exo-sim train-mcn`` and ``exo-sim mcn-check``: the muscle coordination network (MCN).
+"""``exo-sim train-mcn``, ``mcn-check``, ``mcn-walk``: the muscle coordination network (MCN).
 
 Examples::
 
     exo-sim train-mcn --out models/mcn                     # a few minutes on one core
     exo-sim train-mcn --out /tmp/mcn --smoke               # CI smoke, a few seconds
     exo-sim mcn-check --model models/mcn --out out/mcn_check
+    exo-sim mcn-walk --speed 1.2 --no-activation-dynamics --duration 30 --out out/mcn_walk
 
 Until ``exo_sim/cli.py`` registers this module, ``python3 -m exo_sim.cli_mcn <subcommand>``
 runs the same commands.
@@ -20,7 +21,7 @@ import sys
 
 
 def add_parser(sub) -> None:
-    """Register ``train-mcn`` and ``mcn-check``."""
+    """Register ``train-mcn``, ``mcn-check`` and ``mcn-walk``."""
     p = sub.add_parser('train-mcn', help='train the muscle coordination network (MCN)')
     p.add_argument('--out', required=True, help='model folder to write (models/mcn)')
     p.add_argument('--samples', type=int, default=None, help='training states (80000)')
@@ -39,11 +40,106 @@ def add_parser(sub) -> None:
     c.add_argument('--optimal', type=int, default=500,
                    help='states also solved exactly (bounded least squares) for comparison')
     c.set_defaults(func=run_check)
+    _add_walk_parser(sub)
+
+
+def _add_walk_parser(sub) -> None:
+    from exo_sim.core.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
+    w = sub.add_parser('mcn-walk', help='closed-loop walk on the muscle model: human policy '
+                       '-> PD torque -> MCN -> muscles (summary.json, timeseries.csv)')
+    w.add_argument('--speed', type=float, required=True, help='commanded speed, m/s')
+    w.add_argument('--slope', type=float, default=0.0, help='slope, deg, incline positive')
+    w.add_argument('--duration', type=float, default=30.0, help='simulated seconds')
+    w.add_argument('--mass', type=float, default=MEDIAN_MASS_KG, help='body mass, kg')
+    w.add_argument('--height', type=float, default=MEDIAN_HEIGHT_M, help='body height, m')
+    w.add_argument('--ecn', default=None, help='ECN model name under models/ or a folder')
+    w.add_argument('--mcn', default=None, help='MCN folder (default models/mcn)')
+    w.add_argument('--policy', default='', help='human policy folder (default '
+                   'models/human_policy)')
+    w.add_argument('--no-activation-dynamics', action='store_true',
+                   help='activation = MCN output (no 10/40 ms muscle activation dynamics)')
+    w.add_argument('--activation-compensation', action='store_true',
+                   help='with activation dynamics: excitation chosen so the activation '
+                   'reaches the MCN output in one physics step where it can')
+    w.add_argument('--physics-dt', type=float, default=0.002, help='MuJoCo step, s (0.002 '
+                   'or 0.001; the control step is 0.01)')
+    w.add_argument('--fmax-scale', type=float, default=1.0,
+                   help='muscle-strength scale: factor on every F_max (1 = the table)')
+    w.add_argument('--delay', type=float, default=0.025, help='actuation delay, s')
+    w.add_argument('--seed', type=int, default=0)
+    w.add_argument('--out', required=True, help='output folder')
+    w.set_defaults(func=run_walk)
+
+
+def default_mcn_dir() -> Path:
+    """models/mcn of the repository (EXO_REPO_ROOT or above this file), else ./models/mcn."""
+    import os
+    roots = [Path(os.environ['EXO_REPO_ROOT'])] if os.environ.get('EXO_REPO_ROOT') else []
+    roots += list(Path(__file__).resolve().parents)
+    for root in roots:
+        if (root / 'models' / 'mcn' / 'model_card.json').is_file():
+            return root / 'models' / 'mcn'
+    return Path('models') / 'mcn'
+
+
+def run_walk(args) -> int:
+    """Run ``mcn-walk``; exit 0 when the summary was written (even after a fall), 2 on errors."""
+    import csv
+    from exo_sim.core.errors import ExoSimError
+    from exo_sim.core.mcn import load_mcn
+    from exo_sim.core.mcn_walk import run_mcn_walk, timeseries_rows
+    from exo_sim.core.muscles import MuscleOptions
+    from exo_sim.core.runner import resolve_policy, WalkConfig
+    try:
+        config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
+                            mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
+                            physics_dt_s=args.physics_dt)
+        muscle_options = MuscleOptions(activation_dynamics=not args.no_activation_dynamics,
+                                       fmax_scale=args.fmax_scale)
+        mcn = load_mcn(args.mcn if args.mcn else default_mcn_dir())
+        policy = resolve_policy(args.policy)
+    except ExoSimError as err:
+        print(f'exo-sim mcn-walk: {err}', file=sys.stderr)
+        return 2
+    if policy is None:
+        print('exo-sim mcn-walk: no human policy (reference PD only); the human will fall '
+              'soon', file=sys.stderr)
+
+    def progress(t: float, total: float) -> None:
+        print(f'\rmcn-walk {t:5.1f}/{total:.1f} s', end='', file=sys.stderr, flush=True)
+
+    from exo_controller.core.errors import ExoControllerError
+    try:
+        result = run_mcn_walk(config, args.duration, policy=policy, mcn=mcn,
+                              muscle_options=muscle_options,
+                              compensate_activation=args.activation_compensation,
+                              ecn=args.ecn, progress=progress)
+    except ExoControllerError as err:
+        print(f'exo-sim mcn-walk: cannot load ECN {args.ecn!r}: {err}', file=sys.stderr)
+        return 2
+    print('', file=sys.stderr)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    s = result.summary
+    s['command'] = _command('exo-sim mcn-walk')
+    (out / 'summary.json').write_text(json.dumps(s, indent=2) + '\n')
+    head, rows = timeseries_rows(result.records)
+    with open(out / 'timeseries.csv', 'w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(head)
+        writer.writerows(rows)
+    mu = s['muscle']
+    print(f'mcn-walk: fell={s["fell"]} walked {s["time_walked_s"]:.2f} s, mean speed '
+          f'{s["mean_speed_mps"]:.3f} m/s (cmd {s["commanded_speed_mps"]}), slope '
+          f'{s["slope_deg"]} deg, tracking RMS {mu["tracking_rms_all_nm"]} N*m, hip_r bio RMS '
+          f'{s["moments"]["hip_r"]["bio_rms_nm"]} N*m, rtf {s["real_time_factor"]}x -> '
+          f'{out / "summary.json"}')
+    return 0
 
 
 def _command(default: str) -> str:
     argv = sys.argv[1:]
-    for name in ('train-mcn', 'mcn-check'):
+    for name in ('train-mcn', 'mcn-check', 'mcn-walk'):
         if name in argv:
             return 'exo-sim ' + ' '.join(shlex.quote(a) for a in argv[argv.index(name):])
     return default

@@ -112,14 +112,21 @@ class MuscleOptions:
     :param activation_dynamics: True = ``dyntype="muscle"`` (activation state ``act`` follows
         ``ctrl`` with 10 ms / 40 ms time constants); False = activation = ``ctrl``.
     :param vmax: maximum shortening velocity, optimal lengths per second (MuJoCo's L0 units).
+    :param fmax_scale: factor on every muscle's F_max (1 = the table; a muscle-strength scale
+        for experiments). The torque map scales by the same factor, and
+        :attr:`MuscleModel.strength_scale` includes it.
     """
 
     activation_dynamics: bool = True
     vmax: float = DEFAULT_VMAX
+    fmax_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.vmax > 0.0:
             raise MuscleModelError(f'vmax must be > 0 optimal lengths/s, got {self.vmax}')
+        if not (math.isfinite(self.fmax_scale) and self.fmax_scale > 0.0):
+            raise MuscleModelError(f'fmax_scale must be a finite number > 0, got '
+                                   f'{self.fmax_scale}')
 
 
 @dataclass(frozen=True)
@@ -143,9 +150,9 @@ def strength_scale(mass_kg: float, height_m: float) -> float:
     return (mass_kg / REFERENCE_MASS_KG) * (height_m / REFERENCE_HEIGHT_M)
 
 
-def muscle_specs(a: Anthropometry) -> list[MuscleSpec]:
-    """Scaled muscles of a body in :data:`MUSCLE_NAMES` order."""
-    f_scale = a.mass_kg / REFERENCE_MASS_KG
+def muscle_specs(a: Anthropometry, fmax_scale: float = 1.0) -> list[MuscleSpec]:
+    """Scaled muscles of a body in :data:`MUSCLE_NAMES` order (F_max also x ``fmax_scale``)."""
+    f_scale = fmax_scale * a.mass_kg / REFERENCE_MASS_KG
     r_scale = a.height_m / REFERENCE_HEIGHT_M
     specs = []
     for side in SIDES:
@@ -196,7 +203,7 @@ def build_muscle_mjcf(a: Anthropometry, options: ModelOptions = ModelOptions(),
     if n != len(LEG_JOINTS) or '<actuator>' not in stripped:
         raise MuscleModelError(f'model_builder MJCF: expected {len(LEG_JOINTS)} bio_ '
                                f'actuators and an <actuator> block, found {n}')
-    tendons, muscles = _muscle_xml(muscle_specs(a), muscle_options)
+    tendons, muscles = _muscle_xml(muscle_specs(a, muscle_options.fmax_scale), muscle_options)
     name = re.sub(r'<mujoco model="planar_human', '<mujoco model="planar_muscle_human', stripped)
     return name.replace('  <actuator>\n', f'  <tendon>\n    {tendons}\n  </tendon>\n'
                         f'  <actuator>\n    {muscles}\n', 1)
@@ -223,7 +230,7 @@ class MuscleModel:
         self.body = anthropometry
         self.options = options
         self.muscle_options = muscle_options
-        self.specs = muscle_specs(anthropometry)
+        self.specs = muscle_specs(anthropometry, muscle_options.fmax_scale)
         self.model = build_muscle_model(anthropometry, options, muscle_options)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -249,8 +256,9 @@ class MuscleModel:
 
     @property
     def strength_scale(self) -> float:
-        """(M / 80 kg) (H / 1.80 m) of this body (see module docstring)."""
-        return strength_scale(self.body.mass_kg, self.body.height_m)
+        """(M / 80 kg) (H / 1.80 m) x ``fmax_scale`` of this model (see module docstring)."""
+        return (strength_scale(self.body.mass_kg, self.body.height_m)
+                * self.muscle_options.fmax_scale)
 
     def set_activation(self, data: mujoco.MjData, activation: np.ndarray) -> None:
         """Write activations (n_muscles,) in [0, 1] into ``act`` (dynamics on) or ``ctrl``."""
