@@ -118,3 +118,20 @@ def test_bad_mcn_folder_exits_2_naming_the_file(tmp_path, capsys):
     assert _run(['mcn-walk', '--speed', '1.2', '--fmax-scale', '0', '--mcn', str(MCN_DIR),
                  '--out', str(tmp_path / 'o')]) == 2
     assert 'fmax_scale' in capsys.readouterr().err
+
+
+def test_mcn_walk_with_an_ecn_applies_exo_torque(tmp_path):
+    from exo_controller.core.model_io import save_model
+    from exo_controller.core.network import make_network
+    ecn = save_model(tmp_path / 'ecn_test', make_network(2), name='ecn_test', terrain='level',
+                     training={'note': 'test network, untrained'})
+    out = tmp_path / 'walk'
+    assert _run(['mcn-walk', '--speed', '1.2', '--duration', '1', '--no-activation-dynamics',
+                 '--ecn', str(ecn), '--mcn', str(MCN_DIR), '--policy', str(POLICY_DIR),
+                 '--out', str(out)]) == 0
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['ecn']['name'] == 'ecn_test'
+    joints = ('hip_l', 'hip_r', 'knee_l', 'knee_r')
+    assert all(s['moments'][k]['exo_rms_nm'] > 0.0 for k in joints)
+    assert s['time_walked_s'] > 0.5
+    assert all(np.isfinite(v) for v in s['muscle']['tracking_rms_nm'].values())
