@@ -112,8 +112,9 @@ def test_reward_versions_speed_term_uses_the_stride_average():
     assert info_new['reward_terms']['speed'] == pytest.approx(
         np.exp(-25 * (new.stride_speed_mps - 1.2) ** 2))
     assert info_old['reward_terms']['speed'] == pytest.approx(np.exp(-4 * (vx - 1.2) ** 2))
-    assert sum(new.reward_weights.values()) == pytest.approx(1.0)
-    assert sum(old.reward_weights.values()) == pytest.approx(1.0)
+    from exo_sim.core.env import REWARD_VERSIONS
+    for weights in REWARD_VERSIONS.values():
+        assert sum(weights.values()) == pytest.approx(1.0)
     with pytest.raises(ConfigError, match='reward_version'):
         ExoWalkEnv(reward_version=9)
 

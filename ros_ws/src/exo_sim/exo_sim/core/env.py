@@ -40,7 +40,9 @@ spikes) times 1 if any foot carries load; 0.05 effort ``exp(-0.05 * sum (tau_bio
 Reward history of the shipped policy (``REWARD_VERSIONS``): version 1 (to 4.3 M steps) pose
 0.40, contact 0.15, no moment term, instantaneous speed ``exp(-4 (v_x - v_cmd)^2)``, upright
 ``exp(-10 pitch^2)``; version 2 (4.3-6.36 M) added the moment term 0.10 (pose 0.35, contact
-0.10); version 3 (from 6.36 M) is the one above. ``ExoWalkEnv(reward_version=...)`` selects one.
+0.10); version 3 (from 6.36 M) is the one above; version 4 has version 3's speed and posture
+terms with version 2's weights (pose 0.35, moment 0.10). ``ExoWalkEnv(reward_version=...)``
+selects one.
 
 Termination (fall): pelvis height < 0.7 x leg length or |trunk pitch| > 0.7 rad. Truncation:
 ``max_episode_steps``.
@@ -89,6 +91,9 @@ REWARD_VERSIONS = {
         'grf': 0.05, 'effort': 0.05, 'moment': 0.10},
     3: {'pose': 0.30, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
         'grf': 0.05, 'effort': 0.05, 'moment': 0.15},
+    # version 3's speed and posture terms with version 2's weights (pose 0.35, moment 0.10)
+    4: {'pose': 0.35, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
+        'grf': 0.05, 'effort': 0.05, 'moment': 0.10},
 }
 REWARD_VERSION = 3
 REWARD_WEIGHTS = REWARD_VERSIONS[REWARD_VERSION]
