@@ -59,6 +59,7 @@ def score(rows: list[dict]) -> dict:
              and r['slope_deg'] == 0.0][0]
     return {'walks': len(rows), 'no_fall': len(ok), 'within_10pct': len(within),
             'hip_r': level['hip_r_moment_r'], 'knee_r': level['knee_r_moment_r'],
+            'hip_angle_r': level.get('hip_r_angle_r'), 'knee_angle_r': level.get('knee_r_angle_r'),
             'failed': [f"{r['body']} {r['speed_mps']} {r['slope_deg']:+.0f}"
                        for r in rows if r['fell']]}
 
@@ -89,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
         done.append(row)
         out.write_text(json.dumps(done, indent=2) + '\n')
         print(f"{steps}: no fall {row['no_fall']}/45, within 10 % {row['within_10pct']}, "
-              f"hip r {row['hip_r']}, knee r {row['knee_r']} ({row['wall_s']} s); failed: "
+              f"hip r {row['hip_r']}, knee r {row['knee_r']}, angles r {row['hip_angle_r']} / "
+              f"{row['knee_angle_r']} ({row['wall_s']} s); failed: "
               f"{', '.join(row['failed'])}", flush=True)
     ranked = sorted(done, key=lambda d: (d['no_fall'] + d['within_10pct'],
                                          (d['hip_r'] or 0) + (d['knee_r'] or 0)), reverse=True)

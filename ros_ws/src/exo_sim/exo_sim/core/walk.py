@@ -112,7 +112,8 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
     """Walk every (body, speed, slope) of the issue's target table; one row dict per walk.
 
     Row keys: body, height_m, mass_kg, speed_mps, slope_deg, fell, time_walked_s,
-    mean_speed_mps, speed_error_fraction, real_time_factor, hip_r / knee_r moment correlation.
+    mean_speed_mps, speed_error_fraction, real_time_factor, hip_r / knee_r moment and angle
+    correlations with the reference.
     """
     rows = []
     for body, (height, mass) in (bodies or TABLE_BODIES).items():
@@ -129,7 +130,9 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
                        'real_time_factor': s['real_time_factor'],
                        'pelvis_assist_force_max_n': s['pelvis_assist_force_max_n'],
                        'hip_r_moment_r': s['reference_correlation'].get('hip_r'),
-                       'knee_r_moment_r': s['reference_correlation'].get('knee_r')}
+                       'knee_r_moment_r': s['reference_correlation'].get('knee_r'),
+                       'hip_r_angle_r': s['reference_correlation'].get('hip_r_angle'),
+                       'knee_r_angle_r': s['reference_correlation'].get('knee_r_angle')}
                 rows.append(row)
                 if progress is not None:
                     progress(f"{body} {speed} m/s {slope:+.0f} deg: walked "
