@@ -131,3 +131,18 @@ def test_same_seed_gives_the_same_model(tmp_path):
         outs.append(load_model(tmp_path / name).network.state_dict())
     for key, tensor in outs[0].items():
         assert torch.equal(tensor, outs[1][key]), key
+
+
+@pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
+def test_extra_policies_alternate_episodes_and_are_recorded(tmp_path):
+    import shutil
+    other_dir = tmp_path / 'other_policy'  # a copy of the committed policy file
+    shutil.copytree(default_policy_dir(), other_dir)
+    out = tmp_path / 'ecn_level'
+    assert main(['train-ecn', '--terrain', 'level', '--out', str(out), '--smoke',
+                 '--extra-policy', str(other_dir)]) == 0
+    extra = load_model(out).card['training']['extra_human_policies']
+    assert len(extra) == 1 and extra[0]['path'] == str(other_dir)
+    assert len(extra[0]['sha256_policy_safetensors']) == 64
+    assert main(['train-ecn', '--terrain', 'level', '--out', str(tmp_path / 'bad'), '--smoke',
+                 '--extra-policy', str(tmp_path / 'missing')]) == 2

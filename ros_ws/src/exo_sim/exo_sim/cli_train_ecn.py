@@ -28,6 +28,9 @@ def add_parser(sub) -> None:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--policy', default='', help='human policy folder (default '
                    'models/human_policy)')
+    p.add_argument('--extra-policy', action='append', default=[],
+                   help='another human policy folder (repeat): episodes cycle through the '
+                   'main and the extra policies (gait-style randomization)')
     p.add_argument('--hip-offset', default='0,0',
                    help='extra hip angle offset range drawn per episode, rad: LO,HI, added '
                    'to the sensed (pelvis-relative) hip angle (default 0,0 = none)')
@@ -54,13 +57,15 @@ def run(args) -> int:
     try:
         if args.smoke:
             cfg = TrainEcnConfig(terrain=args.terrain, out_dir=args.out, log_dir=args.log,
-                                 policy=args.policy, iterations=1, episodes=2, episode_s=2.0,
+                                 policy=args.policy, extra_policies=tuple(args.extra_policy),
+                                 iterations=1, episodes=2, episode_s=2.0,
                                  fit_steps=200, seed=args.seed, min_iterations=1,
                                  hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                                  command=command)
         else:
             cfg = TrainEcnConfig(terrain=args.terrain, out_dir=args.out, log_dir=args.log,
-                                 policy=args.policy, iterations=args.iterations,
+                                 policy=args.policy, extra_policies=tuple(args.extra_policy),
+                                 iterations=args.iterations,
                                  episodes=args.episodes, episode_s=args.episode_s,
                                  fit_steps=args.fit_steps, seed=args.seed,
                                  hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,

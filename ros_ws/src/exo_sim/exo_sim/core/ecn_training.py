@@ -56,6 +56,9 @@ class TrainEcnConfig:
     :param terrain: key of TERRAIN_SLOPES_DEG. :param out_dir: model folder to write.
     :param log_dir: run folder (train.log, iterations.jsonl, checkpoints/), None = no files.
     :param policy: human policy folder ('' = models/human_policy).
+    :param extra_policies: more human policy folders (other gait styles of the same task);
+        episode e of an iteration walks with policy ``e mod (1 + len(extra_policies))``, the
+        main policy first. () = the main policy only (the paper's setting).
     :param iterations: maximum collect+fit iterations. :param episodes: episodes per iteration.
     :param episode_s: simulated seconds per episode. :param fit_steps: Adam steps per fit.
     :param batch_size: minibatch size. :param learning_rate: Adam step size.
@@ -72,6 +75,7 @@ class TrainEcnConfig:
     out_dir: str
     log_dir: str | None = None
     policy: str = ''
+    extra_policies: tuple[str, ...] = ()
     iterations: int = 6
     episodes: int = 10
     episode_s: float = 15.0
@@ -234,6 +238,9 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
     policy_dir = Path(policy.card.get('path') or cfg.policy or '')
     policy_file = policy_dir / 'policy.safetensors'
     policy_sha = file_sha256(policy_file) if policy_file.is_file() else None
+    pool = [policy] + [resolve_policy(p) for p in cfg.extra_policies]
+    if any(p is None for p in pool):
+        raise ConfigError(f'extra_policies must be policy folders, got {cfg.extra_policies}')
     slope = TERRAIN_SLOPES_DEG[cfg.terrain]
     log_dir = Path(cfg.log_dir) if cfg.log_dir else None
     if log_dir:
@@ -253,7 +260,7 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
                                    hip_offset_range_rad=cfg.hip_offset_range_rad)
         episodes = []
         for e, spec in enumerate(specs):
-            episodes.append(collect_episode(spec, policy, current))
+            episodes.append(collect_episode(spec, pool[e % len(pool)], current))
             progress(f'[{cfg.terrain}] iter {it} episode {e + 1}/{len(specs)}: '
                      f'{spec.speed_mps:.2f} m/s, {spec.mass_kg:.1f} kg, delay '
                      f'{spec.delay_s * 1000:.0f} ms, {len(episodes[-1].features)} samples, '
@@ -331,6 +338,11 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
                                 'hips, added to the sensed hip angle',
         'human_policy': {'path': str(policy_dir), 'sha256_policy_safetensors': policy_sha,
                          'training_steps': policy.card.get('training', {}).get('steps')},
+        'extra_human_policies': [
+            {'path': str(p.card.get('path')),
+             'sha256_policy_safetensors': file_sha256(Path(p.card.get('path'))
+                                                      / 'policy.safetensors'),
+             'training_steps': p.card.get('training', {}).get('steps')} for p in pool[1:]],
         'input_scaling': 'standardized during training, folded into layer 1 at export',
         'mirror_augmentation': cfg.mirror,
         'wall_time_s': result.wall_time_s,
