@@ -1,16 +1,22 @@
 #!/bin/bash
 # Train the five ECNs one after another (one process at a time, nice 5) with the committed human
-# policy, then produce every result of docs/ecn_training.md and store them in the model cards.
+# policy and the four of models/human_policy_pool (gait-style randomization), then produce every
+# result of docs/ecn_training.md and store them in the model cards.
 # Logs: runs/ecn/<terrain>/train.log, runs/ecn/*.log (gitignored). ~7 min training + ~6 min.
 set -u
 cd "$(dirname "$0")/.." && . ./env.sh
 mkdir -p runs/ecn
+# gait-style randomization: episodes cycle through models/human_policy and the pool
+EXTRA=""
+for p in hcn_6358864 hcn_7073616 hcn_8486736 hcn4_7483216; do
+  EXTRA="$EXTRA --extra-policy models/human_policy_pool/$p"
+done
 : > runs/ecn/train_all.log
 for t in level incline_5 decline_5 incline_10 decline_10; do
   mkdir -p runs/ecn/$t
   start=$(date +%s)
   nice -n 5 python3 -m exo_sim.cli train-ecn --terrain $t --out models/ecn_$t --log runs/ecn/$t \
-    > runs/ecn/$t/train.log 2>&1
+    $EXTRA > runs/ecn/$t/train.log 2>&1
   echo "$t rc=$? wall $(( $(date +%s) - start )) s" >> runs/ecn/train_all.log
 done
 rm -rf out/ecn_sim out/ecn_eval out/ecn_delay out/ecn_delay_sim
