@@ -59,7 +59,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -154,6 +154,9 @@ class ExoWalkEnv(gym.Env):
     :param assist_scale: pelvis support force scale in [0, 1] (curriculum; 0 = none).
     :param sim_config: base simulation settings (body and slope are overwritten per episode).
     :param random_phase_init: reference-state initialization at a random phase (else phase 0).
+    :param reward_version: key of REWARD_VERSIONS.
+    :param sim_factory: builds the simulator for a body/slope config (default
+        :class:`HumanSim`; the musculoskeletal tier passes its muscle simulator).
     """
 
     metadata = {'render_modes': []}
@@ -161,11 +164,13 @@ class ExoWalkEnv(gym.Env):
     def __init__(self, ranges: TaskRanges = TaskRanges(), *, max_episode_steps: int = 1000,
                  assist_scale: float = 0.0, sim_config: SimConfig = SimConfig(),
                  random_phase_init: bool = True,
-                 reward_version: int = REWARD_VERSION) -> None:
+                 reward_version: int = REWARD_VERSION,
+                 sim_factory: Callable[[SimConfig], HumanSim] = HumanSim) -> None:
         super().__init__()
         if reward_version not in REWARD_VERSIONS:
             raise ConfigError(f'reward_version must be one of {sorted(REWARD_VERSIONS)}, '
                               f'got {reward_version}')
+        self.sim_factory = sim_factory
         self.reward_version = reward_version
         self.reward_weights = REWARD_VERSIONS[reward_version]
         self.ranges = ranges
@@ -221,7 +226,7 @@ class ExoWalkEnv(gym.Env):
         if self.sim is None or key != self._body_key:
             cfg = replace(self.base_config, height_m=key[0], mass_kg=key[1],
                           slope_deg=self.slope_deg)
-            self.sim = HumanSim(cfg)
+            self.sim = self.sim_factory(cfg)
             self._body_key = key
         self.sim.set_slope(self.slope_deg)
         self.gait = self.library.gait(self.speed_mps, self.sim.body.leg_length_m)

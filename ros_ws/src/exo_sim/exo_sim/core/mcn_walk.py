@@ -25,7 +25,7 @@ activations), so :func:`~exo_sim.core.summary.build_summary` gives the same summ
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 import time
 from typing import Any, Callable
@@ -33,7 +33,6 @@ from typing import Any, Callable
 import mujoco
 import numpy as np
 
-from exo_sim.core.env import ExoWalkEnv, TaskRanges
 from exo_sim.core.mcn import NumpyMcn
 from exo_sim.core.model_builder import BIO_LIMIT_PER_KG, EXO_JOINTS, EXO_MAX_TORQUE_NM, \
     joint_kind, LEG_JOINTS, ModelOptions
@@ -191,48 +190,16 @@ class MuscleHumanSim(HumanSim):
                               clipped=mean['clip'])
 
 
-class MuscleWalkEnv(ExoWalkEnv):
-    """:class:`ExoWalkEnv` on :class:`MuscleHumanSim` (same observation, action, reward)."""
-
-    def __init__(self, ranges: TaskRanges, *, mcn: NumpyMcn, muscle_options: MuscleOptions,
-                 compensate_activation: bool = False, **kwargs: Any) -> None:
-        super().__init__(ranges, **kwargs)
-        self.mcn = mcn
-        self.muscle_options = muscle_options
-        self.compensate_activation = compensate_activation
-
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        """Reset with ``options`` holding height_m, mass_kg and slope_deg (a fixed task)."""
-        opts = options or {}
-        key = (round(float(opts['height_m']), 4), round(float(opts['mass_kg']), 3))
-        if self.sim is None or key != self._body_key:
-            cfg = replace(self.base_config, height_m=key[0], mass_kg=key[1],
-                          slope_deg=float(opts.get('slope_deg', 0.0)))
-            self.sim = MuscleHumanSim(cfg, self.mcn, self.muscle_options,
-                                      compensate_activation=self.compensate_activation)
-            self._body_key = key  # ExoWalkEnv.reset keeps a sim whose body key matches
-        return super().reset(seed=seed, options=options)
-
-
 class MuscleRunner(SimRunner):
     """:class:`SimRunner` on the muscle model; ``step()`` returns :class:`MuscleStepRecord`."""
 
     def __init__(self, config: WalkConfig, policy: WalkPolicy | None, mcn: NumpyMcn,
                  muscle_options: MuscleOptions = MuscleOptions(),
                  compensate_activation: bool = False) -> None:
-        self.config = config
-        self.policy = policy
-        sim_cfg = replace(SimConfig(), physics_dt_s=config.physics_dt_s,
-                          control_dt_s=config.control_dt_s,
-                          actuation_delay_s=config.actuation_delay_s)
-        ranges = TaskRanges(speed_mps=(config.speed_mps, config.speed_mps))
-        self.env = MuscleWalkEnv(ranges, mcn=mcn, muscle_options=muscle_options,
-                                 compensate_activation=compensate_activation,
-                                 max_episode_steps=2 ** 62, assist_scale=0.0,
-                                 sim_config=sim_cfg, random_phase_init=False)
-        self.resets = 0
-        self.reset()
+        def factory(cfg: SimConfig) -> MuscleHumanSim:
+            return MuscleHumanSim(cfg, mcn, muscle_options,
+                                  compensate_activation=compensate_activation)
+        super().__init__(config, policy, sim_factory=factory)
 
     def step(self) -> MuscleStepRecord:
         """Advance one control step with the policy's action."""
@@ -363,5 +330,5 @@ def timeseries_rows(records: list[MuscleStepRecord]) -> tuple[list[str], list[li
 
 
 __all__ = ['McnWalkResult', 'MuscleHumanSim', 'MuscleRunner', 'MuscleStepInfo',
-           'MuscleStepRecord', 'MuscleWalkEnv', 'muscle_summary', 'run_mcn_walk',
+           'MuscleStepRecord', 'muscle_summary', 'run_mcn_walk',
            'timeseries_rows']

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import os
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -21,7 +22,7 @@ from exo_sim.core.errors import ConfigError
 from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.policy import load_policy, WalkPolicy
 from exo_sim.core.sensors import sensed_angles
-from exo_sim.core.simulator import SimConfig
+from exo_sim.core.simulator import HumanSim, SimConfig
 
 DEFAULT_POLICY_NAME = 'human_policy'
 
@@ -111,7 +112,8 @@ class SimRunner:
     exo_joint_names = EXO_JOINTS
 
     def __init__(self, config: WalkConfig = WalkConfig(),
-                 policy: WalkPolicy | None = None) -> None:
+                 policy: WalkPolicy | None = None, *,
+                 sim_factory: Callable[[SimConfig], HumanSim] = HumanSim) -> None:
         self.config = config
         self.policy = policy
         sim_cfg = replace(SimConfig(), physics_dt_s=config.physics_dt_s,
@@ -119,7 +121,8 @@ class SimRunner:
                           actuation_delay_s=config.actuation_delay_s)
         ranges = TaskRanges(speed_mps=(config.speed_mps, config.speed_mps))
         self.env = ExoWalkEnv(ranges, max_episode_steps=2 ** 62, assist_scale=0.0,
-                              sim_config=sim_cfg, random_phase_init=False)
+                              sim_config=sim_cfg, random_phase_init=False,
+                              sim_factory=sim_factory)
         self.resets = 0
         self.reset()
 
