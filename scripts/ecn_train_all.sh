@@ -3,8 +3,8 @@
 # policy and the four of models/human_policy_pool (gait-style randomization), then produce every
 # result of docs/ecn_training.md and store them in the model cards.
 # Logs: runs/ecn/<terrain>/train.log, runs/ecn/*.log (gitignored). ~7 min training + ~6 min.
+cd "$(dirname "$0")/.." && . ./env.sh   # before set -u: colcon's setup reads unset variables
 set -u
-cd "$(dirname "$0")/.." && . ./env.sh
 mkdir -p runs/ecn
 # gait-style randomization: episodes cycle through models/human_policy and the pool
 EXTRA=""
