@@ -27,7 +27,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-import time
 from typing import Any, Callable
 
 import mujoco
@@ -232,31 +231,9 @@ def run_mcn_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | 
     :returns: the ``exo-sim walk`` summary fields plus ``muscle`` (tracking error per joint,
         mean activation per muscle, clipping) computed after the warm-up like the moments.
     """
-    from exo_sim.core.walk import make_ecn_controller
+    from exo_sim.core.walk import drive_walk
     runner = MuscleRunner(config, policy, mcn, muscle_options, compensate_activation)
-    ctrl = None
-    ecn_info = None
-    if ecn is not None:
-        from exo_controller.core.controller import JointSample
-        ctrl, loaded = make_ecn_controller(ecn)
-        ecn_info = {'name': loaded.name, 'path': str(loaded.path)}
-    n_steps = int(round(duration_s / config.control_dt_s))
-    records: list[MuscleStepRecord] = []
-    t0 = time.perf_counter()
-    for k in range(n_steps):
-        if ctrl is not None:
-            q, qd = runner.joint_state()
-            stamp_ns = int(round(runner.time_s * 1e9))
-            cmd = ctrl.step(JointSample(stamp_ns=stamp_ns, angle_rad=q[_EXO_IN_LEG],
-                                        velocity_rad_s=qd[_EXO_IN_LEG]))
-            runner.set_exo_command(cmd.torque_nm)
-        rec = runner.step()
-        records.append(rec)
-        if progress is not None and k % 100 == 99:
-            progress(rec.time_s, duration_s)
-        if rec.fell:
-            break
-    wall = time.perf_counter() - t0
+    records, wall, ecn_info = drive_walk(runner, duration_s, ecn=ecn, progress=progress)
     gait = runner.env.gait
     summary = build_summary(
         records, commanded_speed_mps=config.speed_mps, slope_deg=config.slope_deg,

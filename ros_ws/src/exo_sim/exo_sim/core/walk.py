@@ -41,22 +41,23 @@ def make_ecn_controller(model: str):
     return ctrl, loaded
 
 
-def run_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | None,
-             ecn: str | None = None,
-             progress: Callable[[float, float], None] | None = None) -> WalkResult:
-    """Walk for ``duration_s`` simulated seconds or until the human falls.
+def drive_walk(runner: SimRunner, duration_s: float, *, ecn: str | None = None,
+               progress: Callable[[float, float], None] | None = None
+               ) -> tuple[list[StepRecord], float, dict | None]:
+    """Step ``runner`` for ``duration_s`` simulated seconds or until a fall.
 
-    :param ecn: ECN model name or folder; None = exo torque zero.
-    :param progress: called as progress(time_s, duration_s) about once per simulated second.
+    With ``ecn`` (model name or folder) the real controller core runs in message mode on the
+    runner's sensed hip/knee angles and velocities every control step and its command goes to
+    the runner (through the actuation delay). Used by :func:`run_walk` and the muscle walk.
+    :returns: (step records, wall time s, {'name', 'path'} of the ECN or None).
     """
-    runner = SimRunner(config, policy)
     ctrl = None
     ecn_info = None
     if ecn is not None:
         from exo_controller.core.controller import JointSample
         ctrl, loaded = make_ecn_controller(ecn)
         ecn_info = {'name': loaded.name, 'path': str(loaded.path)}
-    n_steps = int(round(duration_s / config.control_dt_s))
+    n_steps = int(round(duration_s / runner.config.control_dt_s))
     records: list[StepRecord] = []
     t0 = time.perf_counter()
     for k in range(n_steps):
@@ -72,7 +73,19 @@ def run_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | None
             progress(rec.time_s, duration_s)
         if rec.fell:
             break
-    wall = time.perf_counter() - t0
+    return records, time.perf_counter() - t0, ecn_info
+
+
+def run_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | None,
+             ecn: str | None = None,
+             progress: Callable[[float, float], None] | None = None) -> WalkResult:
+    """Walk for ``duration_s`` simulated seconds or until the human falls.
+
+    :param ecn: ECN model name or folder; None = exo torque zero.
+    :param progress: called as progress(time_s, duration_s) about once per simulated second.
+    """
+    runner = SimRunner(config, policy)
+    records, wall, ecn_info = drive_walk(runner, duration_s, ecn=ecn, progress=progress)
     gait = runner.env.gait
     summary = build_summary(
         records, commanded_speed_mps=config.speed_mps, slope_deg=config.slope_deg,
