@@ -26,10 +26,15 @@ def test_smoke_training_writes_log_checkpoint_and_policy(tmp_path):
     policy = load_policy(out / 'policy_latest')
     action = policy(np.zeros(23))
     assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
-    # resume continues from the checkpoint instead of starting over
-    assert main(['train-hcn', '--smoke', '--resume', '--out', str(out)]) == 0
+    # resume continues from the checkpoint instead of starting over, at the given step size
+    assert main(['train-hcn', '--smoke', '--resume', '--learning-rate', '0.0001',
+                 '--out', str(out)]) == 0
     state2 = json.loads((out / 'train_state.json').read_text())
     assert state2['steps'] >= state['steps']
+    from stable_baselines3 import PPO
+    resumed = PPO.load(state2['last_checkpoint'], device='cpu')
+    assert resumed.learning_rate == pytest.approx(1e-4)
+    assert resumed.lr_schedule(1.0) == pytest.approx(1e-4)
     # publishing completes the card with the training record and keeps it loadable
     assert main(['publish-policy', '--run', str(out), '--out', str(tmp_path / 'model'),
                  '--command', 'exo-sim train-hcn --smoke']) == 0

@@ -27,6 +27,8 @@ def _add_train(sub) -> None:
     p.add_argument('--resume', action='store_true', help='continue from the last checkpoint')
     p.add_argument('--checkpoint-s', type=float, default=300.0,
                    help='seconds between checkpoints')
+    p.add_argument('--learning-rate', type=float, default=3e-4,
+                   help='Adam step size (also applied to a resumed run)')
     p.add_argument('--reward-version', type=int, default=None,
                    help='reward of env.REWARD_VERSIONS (default: the newest)')
     p.add_argument('--smoke', action='store_true',
@@ -51,11 +53,12 @@ def _run_train(args) -> int:
     if args.smoke:
         cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2, n_steps=128,
                           batch_size=128, n_epochs=2, checkpoint_s=1e9, resume=args.resume,
-                          reward_version=version)
+                          reward_version=version, learning_rate=args.learning_rate)
     else:
         cfg = TrainConfig(out_dir=out, total_steps=args.steps, seed=args.seed,
                           n_envs=args.n_envs, checkpoint_s=args.checkpoint_s,
-                          resume=args.resume, reward_version=version)
+                          resume=args.resume, reward_version=version,
+                          learning_rate=args.learning_rate)
     try:
         train(cfg)
     except KeyboardInterrupt:

@@ -157,7 +157,11 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
                                                                  state['total_steps']))
         last = state.get('last_checkpoint')
         if last and Path(last).is_file():
-            model = PPO.load(last, env=venv, device='cpu')
+            # a resumed job uses this config's learning rate (constant), e.g. a lower one to
+            # settle a long run; the default equals the first job's
+            lr = cfg.learning_rate
+            model = PPO.load(last, env=venv, device='cpu', custom_objects={
+                'learning_rate': lr, 'lr_schedule': lambda _progress: lr})
             _load_vecnorm_state(venv, json.loads(Path(state['last_vecnorm']).read_text()))
             print(f'resumed from {last} at {model.num_timesteps} steps', flush=True)
     if model is None:
