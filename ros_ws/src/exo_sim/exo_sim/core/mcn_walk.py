@@ -83,36 +83,28 @@ class MuscleHumanSim(HumanSim):
     def __init__(self, config: SimConfig, mcn: NumpyMcn,
                  muscle_options: MuscleOptions = MuscleOptions(), anthropometry=None,
                  compensate_activation: bool = False) -> None:
-        # HumanSim.__init__ builds the torque model and all index lookups; the muscle model has
-        # the same bodies, joints, geoms and sites, so the lookups are redone on it.
-        super().__init__(config, anthropometry)
-        self.muscles = MuscleModel(self.body, ModelOptions(physics_dt_s=config.physics_dt_s,
-                                                           slope_deg=config.slope_deg),
-                                   muscle_options)
         self.mcn = mcn
-        self.model = self.muscles.model
-        self.data = mujoco.MjData(self.model)
-        m = self.model
-        self._qadr = np.array([m.joint(j).qposadr[0] for j in LEG_JOINTS])
-        self._dadr = np.array([m.joint(j).dofadr[0] for j in LEG_JOINTS])
-        root = ('root_x', 'root_z', 'root_pitch')
-        self._root_q = np.array([m.joint(j).qposadr[0] for j in root])
-        self._root_d = np.array([m.joint(j).dofadr[0] for j in root])
-        self._bio_act = np.array([], dtype=int)
-        self._exo_act = np.array([m.actuator('exo_' + j).id for j in EXO_JOINTS])
+        self.muscle_options = muscle_options
+        super().__init__(config, anthropometry)  # builds the muscle model (_build_model)
         self._muscle_act = self.muscles.muscle_ids
         self._act_adr = self.muscles.act_adr
-        self._foot_geoms = np.array([m.geom('foot_l').id, m.geom('foot_r').id])
-        self._ground = m.geom('ground').id
-        self._pelvis = m.body('pelvis').id
-        self._site_ids = {s: m.site(s).id for s in ('heel_l', 'toe_l', 'heel_r', 'toe_r')}
         self._limit = np.array([BIO_LIMIT_PER_KG[joint_kind(j)] * self.body.mass_kg
                                 for j in LEG_JOINTS])
         self.strength = self.muscles.strength_scale
         self.compensate_activation = compensate_activation
         self._tau_act, self._tau_deact = ACTIVATION_TIME_CONSTANTS_S
         self._fresh = True
-        mujoco.mj_forward(m, self.data)
+
+    def _build_model(self) -> mujoco.MjModel:
+        """The muscle variant of the same body (:class:`MuscleModel`), kept as ``muscles``."""
+        self.muscles = MuscleModel(self.body, ModelOptions(
+            physics_dt_s=self.config.physics_dt_s, slope_deg=self.config.slope_deg),
+            self.muscle_options)
+        return self.muscles.model
+
+    def _bio_actuator_ids(self) -> np.ndarray:
+        """No PD actuators: the muscles produce the biological torque."""
+        return np.array([], dtype=int)
 
     def _compensated(self, act: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Excitation (ctrl) that moves MuJoCo's activation state to ``target`` in one step.

@@ -92,8 +92,7 @@ class HumanSim:
         self.config = config
         self.body = anthropometry or make_anthropometry(config.height_m, config.mass_kg,
                                                         strict=config.strict_body)
-        self.model = build_model(self.body, ModelOptions(physics_dt_s=config.physics_dt_s,
-                                                         slope_deg=config.slope_deg))
+        self.model = self._build_model()
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._qadr = np.array([m.joint(j).qposadr[0] for j in LEG_JOINTS])
@@ -101,7 +100,7 @@ class HumanSim:
         root = ('root_x', 'root_z', 'root_pitch')
         self._root_q = np.array([m.joint(j).qposadr[0] for j in root])
         self._root_d = np.array([m.joint(j).dofadr[0] for j in root])
-        self._bio_act = np.array([m.actuator('bio_' + j).id for j in LEG_JOINTS])
+        self._bio_act = self._bio_actuator_ids()
         self._exo_act = np.array([m.actuator('exo_' + j).id for j in EXO_JOINTS])
         self._exo_in_leg = np.array([LEG_JOINTS.index(j) for j in EXO_JOINTS])
         self._kp = np.array([KP_PER_KG[joint_kind(j)] * self.body.mass_kg for j in LEG_JOINTS])
@@ -114,6 +113,15 @@ class HumanSim:
         self.time_s = 0.0
         self._force6 = np.zeros(6)
         mujoco.mj_forward(m, self.data)
+
+    def _build_model(self) -> mujoco.MjModel:
+        """Compile this simulator's MJCF (torque-driven; subclasses may build a variant)."""
+        return build_model(self.body, ModelOptions(physics_dt_s=self.config.physics_dt_s,
+                                                   slope_deg=self.config.slope_deg))
+
+    def _bio_actuator_ids(self) -> np.ndarray:
+        """Actuator ids of the biological PD actuators, LEG_JOINTS order."""
+        return np.array([self.model.actuator('bio_' + j).id for j in LEG_JOINTS])
 
     # ----- state -----
     @property
