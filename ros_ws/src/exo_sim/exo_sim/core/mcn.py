@@ -181,9 +181,21 @@ class McnDataset:
                           self.strength)
 
 
-def _reference_moments(gait, phase: float, n: int = 200) -> np.ndarray:
-    """Moments (6,) LEG_JOINTS order, flexion-positive N*m/kg, at gait ``phase``."""
-    prof = _profile_cache(gait, n)
+def moment_profiles(gait, n: int = 200) -> dict[str, np.ndarray]:
+    """Right-leg reference moment curves of ``gait`` at ``n`` phases in [0, 1), N*m/kg.
+
+    Keys hip, knee, ankle; the input of :func:`_reference_moments`.
+    """
+    p = gait.profiles(n + 1)
+    return {k: p[f'{k}_moment_nm_kg'][:n] for k in ('hip', 'knee', 'ankle')}
+
+
+def _reference_moments(prof: dict[str, np.ndarray], phase: float) -> np.ndarray:
+    """Moments (6,) LEG_JOINTS order, flexion-positive N*m/kg, at gait ``phase``.
+
+    :param prof: :func:`moment_profiles` of the gait (linear interpolation between its points).
+    """
+    n = len(prof['hip'])
     out = np.empty(6)
     for side, ph in ((0, phase + 0.5), (1, phase)):
         x = (ph % 1.0) * n
@@ -193,17 +205,6 @@ def _reference_moments(gait, phase: float, n: int = 200) -> np.ndarray:
             v = prof[name]
             out[2 * k + side] = (1 - f) * v[i] + f * v[(i + 1) % n]
     return out
-
-
-_PROFILE_CACHE: dict[int, dict[str, np.ndarray]] = {}
-
-
-def _profile_cache(gait, n: int) -> dict[str, np.ndarray]:
-    key = id(gait)
-    if key not in _PROFILE_CACHE:
-        p = gait.profiles(n + 1)
-        _PROFILE_CACHE[key] = {k: p[f'{k}_moment_nm_kg'][:n] for k in ('hip', 'knee', 'ankle')}
-    return _PROFILE_CACHE[key]
 
 
 def body_sizes(n_bodies: int) -> list[tuple[float, float]]:
@@ -228,7 +229,7 @@ def sample_dataset(config: SampleConfig, *,
                      torque_des_nm=np.empty((n, 6)), torque_ref_nm=np.empty((n, 6)),
                      big_l=np.empty((n, 6, nm)), b=np.empty((n, 6)), mass_kg=np.empty(n),
                      strength=np.empty(n))
-    gaits: dict[tuple[int, int], object] = {}
+    gaits: dict[tuple[int, int], tuple[object, dict[str, np.ndarray]]] = {}
     t0 = time.monotonic()
     for i in range(n):
         k = int(rng.integers(len(models)))
@@ -236,14 +237,15 @@ def sample_dataset(config: SampleConfig, *,
         speed = float(rng.uniform(*config.speed_range_mps))
         key = (k, int(round(speed * 100)))  # 1 cm/s speed grid keeps the gait cache small
         if key not in gaits:
-            gaits[key] = library.gait(key[1] / 100.0, mm.body.leg_length_m)
-        gait = gaits[key]
+            g = library.gait(key[1] / 100.0, mm.body.leg_length_m)
+            gaits[key] = (g, moment_profiles(g))
+        gait, prof = gaits[key]
         phase = float(rng.uniform())
         q, qd = gait.joint_targets(phase)
         q = np.clip(q + rng.normal(0.0, config.angle_noise_rad, 6), lo, hi)
         qd = qd * (1.0 + 0.1 * rng.normal(size=6)) + rng.normal(
             0.0, config.velocity_noise_rad_s, 6)
-        m_ref = _reference_moments(gait, phase)
+        m_ref = _reference_moments(prof, phase)
         m_des = m_ref * (1.0 + 0.2 * rng.normal(size=6)) + rng.normal(
             0.0, config.torque_noise_nm_kg, 6)
         mass = mm.body.mass_kg
@@ -262,6 +264,7 @@ def reference_cycle(speed_mps: float = 1.2, height_m: float = MEDIAN_HEIGHT_M,
     a = make_anthropometry(height_m, mass_kg)
     mm = MuscleModel(a)
     gait = ReferenceLibrary().gait(speed_mps, a.leg_length_m)
+    prof = moment_profiles(gait)
     n, nm = n_points, len(MUSCLE_NAMES)
     out = McnDataset(angles_rad=np.empty((n, 6)), velocities_rad_s=np.empty((n, 6)),
                      torque_des_nm=np.empty((n, 6)), torque_ref_nm=np.empty((n, 6)),
@@ -270,7 +273,7 @@ def reference_cycle(speed_mps: float = 1.2, height_m: float = MEDIAN_HEIGHT_M,
     for i, phase in enumerate(np.linspace(0.0, 1.0, n)):
         q, qd = gait.joint_targets(phase)
         out.angles_rad[i], out.velocities_rad_s[i] = q, qd
-        out.torque_ref_nm[i] = out.torque_des_nm[i] = _reference_moments(gait, phase) * mass_kg
+        out.torque_ref_nm[i] = out.torque_des_nm[i] = _reference_moments(prof, phase) * mass_kg
         out.big_l[i], out.b[i] = mm.torque_map(q, qd)
     return out
 
