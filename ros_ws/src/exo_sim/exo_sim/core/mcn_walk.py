@@ -40,7 +40,7 @@ from exo_sim.core.muscles import ACTIVATION_TIME_CONSTANTS_S, MUSCLE_NAMES, Musc
 from exo_sim.core.policy import WalkPolicy
 from exo_sim.core.runner import SimRunner, StepRecord, WalkConfig
 from exo_sim.core.simulator import HumanSim, SimConfig, StepInfo
-from exo_sim.core.summary import build_summary, SUMMARY_JOINTS, WARMUP_S
+from exo_sim.core.summary import SUMMARY_JOINTS, WARMUP_S
 
 _EXO_IN_LEG = [LEG_JOINTS.index(j) for j in EXO_JOINTS]
 
@@ -223,26 +223,18 @@ def run_mcn_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | 
     :returns: the ``exo-sim walk`` summary fields plus ``muscle`` (tracking error per joint,
         mean activation per muscle, clipping) computed after the warm-up like the moments.
     """
-    from exo_sim.core.walk import drive_walk
+    from exo_sim.core.walk import drive_walk, walk_summary
     runner = MuscleRunner(config, policy, mcn, muscle_options, compensate_activation)
     records, wall, ecn_info = drive_walk(runner, duration_s, ecn=ecn, progress=progress)
-    gait = runner.env.gait
-    summary = build_summary(
-        records, commanded_speed_mps=config.speed_mps, slope_deg=config.slope_deg,
-        body_mass_kg=round(runner.body_mass_kg, 3), body_height_m=config.height_m,
-        wall_time_s=wall, reference=gait,
-        extra={'model': 'musculoskeletal (MuJoCo muscles, MCN)', 'duration_s': duration_s,
-               'actuation_delay_s': config.actuation_delay_s, 'seed': config.seed,
-               'control_rate_hz': 1.0 / config.control_dt_s,
-               'physics_dt_s': config.physics_dt_s, 'ecn': ecn_info,
-               'policy': (policy.card.get('path') if policy is not None else None),
-               'mcn': mcn.card.get('path'),
-               'activation_dynamics': muscle_options.activation_dynamics,
-               'activation_compensation': (compensate_activation
-                                           and muscle_options.activation_dynamics),
-               'fmax_scale': muscle_options.fmax_scale,
-               'stride_period_reference_s': round(gait.stride_period_s, 4),
-               'wall_time_s': round(wall, 3)})
+    summary = walk_summary(runner, records, wall, duration_s=duration_s, policy=policy,
+                           ecn_info=ecn_info, extra={
+                               'model': 'musculoskeletal (MuJoCo muscles, MCN)',
+                               'mcn': mcn.card.get('path'),
+                               'activation_dynamics': muscle_options.activation_dynamics,
+                               'activation_compensation': (
+                                   compensate_activation
+                                   and muscle_options.activation_dynamics),
+                               'fmax_scale': muscle_options.fmax_scale})
     summary['muscle'] = muscle_summary(records)
     return McnWalkResult(summary=summary, records=records)
 

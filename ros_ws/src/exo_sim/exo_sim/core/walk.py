@@ -86,18 +86,31 @@ def run_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | None
     """
     runner = SimRunner(config, policy)
     records, wall, ecn_info = drive_walk(runner, duration_s, ecn=ecn, progress=progress)
+    summary = walk_summary(runner, records, wall, duration_s=duration_s, policy=policy,
+                           ecn_info=ecn_info)
+    return WalkResult(summary=summary, records=records)
+
+
+def walk_summary(runner: SimRunner, records: list[StepRecord], wall_s: float, *,
+                 duration_s: float, policy: WalkPolicy | None, ecn_info: dict | None,
+                 extra: dict | None = None) -> dict:
+    """``summary.json`` of a walk driven by :func:`drive_walk` (settings from the runner).
+
+    :param extra: more top-level fields (e.g. the muscle walk's model settings).
+    """
+    config = runner.config
     gait = runner.env.gait
-    summary = build_summary(
+    return build_summary(
         records, commanded_speed_mps=config.speed_mps, slope_deg=config.slope_deg,
         body_mass_kg=round(runner.body_mass_kg, 3), body_height_m=config.height_m,
-        wall_time_s=wall, reference=gait,
+        wall_time_s=wall_s, reference=gait,
         extra={'duration_s': duration_s, 'actuation_delay_s': config.actuation_delay_s,
                'seed': config.seed, 'control_rate_hz': 1.0 / config.control_dt_s,
                'physics_dt_s': config.physics_dt_s, 'ecn': ecn_info,
                'policy': (policy.card.get('path') if policy is not None else None),
+               **(extra or {}),
                'stride_period_reference_s': round(gait.stride_period_s, 4),
-               'wall_time_s': round(wall, 3)})
-    return WalkResult(summary=summary, records=records)
+               'wall_time_s': round(wall_s, 3)})
 
 
 def records_arrays(records: list[StepRecord]) -> dict[str, np.ndarray]:
