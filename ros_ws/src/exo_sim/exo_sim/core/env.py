@@ -96,7 +96,6 @@ REWARD_VERSIONS = {
         'grf': 0.05, 'effort': 0.05, 'moment': 0.10},
 }
 REWARD_VERSION = 3
-REWARD_WEIGHTS = REWARD_VERSIONS[REWARD_VERSION]
 SLOW_BAND_MPS = 0.3
 UPHILL_LEAN = 0.5  # trunk pitch reference per rad of incline (version 3)
 
@@ -258,13 +257,14 @@ class ExoWalkEnv(gym.Env):
         assist = assist[:2]
         info_step = sim.step(target, self.exo_command_nm)
         self.last_info = info_step
-        self.phase += sim.config.control_dt_s / self.gait.stride_period_s
+        stride_fraction = sim.config.control_dt_s / self.gait.stride_period_s
+        self.phase += stride_fraction
         self.steps += 1
         self._contact = (info_step.grf_n > CONTACT_THRESHOLD_N).astype(float)
-        alpha = sim.config.control_dt_s / self.gait.stride_period_s
-        self.stride_speed_mps += alpha * (sim.root_state()[1][0] - self.stride_speed_mps)
+        (x, z, pitch), (vx, _, _) = sim.root_state()
+        # exponential average over one stride period (time constant = stride period)
+        self.stride_speed_mps += stride_fraction * (vx - self.stride_speed_mps)
         reward, terms = self._reward(info_step)
-        (x, z, pitch), _ = sim.root_state()
         fell = bool(z < FALL_HEIGHT_FRACTION * sim.body.leg_length_m
                     or abs(pitch) > FALL_PITCH_RAD or not np.isfinite(sim.data.qpos).all())
         truncated = self.steps >= self.max_episode_steps
