@@ -96,7 +96,7 @@ class MuscleHumanSim(HumanSim):
         self._fresh = True
 
     def _build_model(self) -> mujoco.MjModel:
-        """The muscle variant of the same body (:class:`MuscleModel`), kept as ``muscles``."""
+        """Build the muscle variant of the same body (a MuscleModel, kept as ``muscles``)."""
         self.muscles = MuscleModel(self.body, ModelOptions(
             physics_dt_s=self.config.physics_dt_s, slope_deg=self.config.slope_deg),
             self.muscle_options)
