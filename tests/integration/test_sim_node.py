@@ -35,6 +35,9 @@ class Probe:
     def __init__(self):
         self.node = rclpy.create_node('sim_probe')
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        # commands and applied torques are published reliably: a reliable reader gets every
+        # one even when the test process spins late (best effort drops them under load)
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.joint_times: list[float] = []
         self.joints: list[JointState] = []
         self.moments: list[JointState] = []
@@ -44,9 +47,9 @@ class Probe:
         self.node.create_subscription(JointState, 'biomech/joint_moments', self.moments.append,
                                       qos)
         self.node.create_subscription(JointState, 'exo/torque_command', self.commands.append,
-                                      qos)
+                                      reliable)
         self.node.create_subscription(JointState, 'sim/exo_torque_applied', self.applied.append,
-                                      qos)
+                                      reliable)
 
     def _on_joint(self, msg):
         self.joint_times.append(time.monotonic())
@@ -117,8 +120,8 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     applied = np.array([m.effort for m in probe.applied])
     nonzero = applied[np.abs(applied).max(axis=1) > 0]
     assert len(nonzero) > 0.5 * len(applied)
-    # skip the first rows: they were commanded before the recording window opened; the probe
-    # subscribes best-effort and may miss a command the simulator got, hence the 90 %
+    # skip the first rows: they were commanded before the recording window opened; the 90 %
+    # leaves room for rows at the window's edges
     checked = nonzero[10:]
     matched = [np.min(np.abs(commanded - row).max(axis=1)) < 1e-6 for row in checked]
     assert np.mean(matched) >= 0.9, np.mean(matched)
