@@ -28,8 +28,13 @@ from types import SimpleNamespace
 import numpy as np
 
 
-def export_checkpoint(run: Path, steps: int) -> Path:
-    """Export ``ppo_<steps>.zip`` + ``vecnorm_<steps>.json`` to ``<run>/exports/<steps>``."""
+def export_checkpoint(run: Path, steps: int,
+                      speed_input_range_mps: tuple[float, float] | None = None) -> Path:
+    """Export ``ppo_<steps>.zip`` + ``vecnorm_<steps>.json`` to ``<run>/exports/<steps>``.
+
+    ``speed_input_range_mps``: the run trained with the speed loop in the environment within
+    these bounds (m/s); walks then regulate within them.
+    """
     from stable_baselines3 import PPO
     from exo_sim.core.train import export_policy
     folder = run / 'exports' / str(steps)
@@ -46,7 +51,8 @@ def export_checkpoint(run: Path, steps: int) -> Path:
     export_policy(model, vecnorm, folder, {'training': {
         'steps': steps, 'seed': state.get('seed'), 'stage': stage_for(steps / curriculum)[0],
         'curriculum_steps': curriculum, 'assist_scale_at_export': 0.0,
-        'checkpoint': f'{run}/checkpoints/ppo_{steps}.zip'}})
+        'checkpoint': f'{run}/checkpoints/ppo_{steps}.zip'}},
+        speed_input_range_mps=speed_input_range_mps)
     return folder
 
 
@@ -61,7 +67,9 @@ def score(rows: list[dict]) -> dict:
             'hip_r': level['hip_r_moment_r'], 'knee_r': level['knee_r_moment_r'],
             'hip_angle_r': level.get('hip_r_angle_r'), 'knee_angle_r': level.get('knee_r_angle_r'),
             'failed': [f"{r['body']} {r['speed_mps']} {r['slope_deg']:+.0f}"
-                       for r in rows if r['fell']]}
+                       for r in rows if r['fell']],
+            'off_speed': [f"{r['body']} {r['speed_mps']} {r['slope_deg']:+.0f}: "
+                          f"{r['mean_speed_mps']:.2f}" for r in ok if not tracks_speed(r)]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,11 +79,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=20.0, help='simulated s per walk')
     ap.add_argument('--min-steps', type=int, default=0, help='skip earlier checkpoints')
     ap.add_argument('--every', type=int, default=1, help='score every n-th new checkpoint')
+    ap.add_argument('--speed-input-range', type=float, nargs=2, default=None,
+                    metavar=('LO', 'HI'),
+                    help='speed-input bounds the run trained with (m/s); default: from '
+                         'train_state.json when it trained with --speed-regulation, else none')
     args = ap.parse_args(argv)
     from exo_sim.core.policy import load_policy
     from exo_sim.core.walk import run_walk_table
     run = Path(args.run)
     out = run / 'select.json'
+    input_range = args.speed_input_range
+    if input_range is None:
+        state = json.loads((run / 'train_state.json').read_text())
+        if state.get('speed_regulation'):
+            input_range = state['speed_input_range_mps']
     done = json.loads(out.read_text()) if out.is_file() else []
     seen = {d['steps'] for d in done}
     steps_all = sorted(int(m.group(1)) for p in (run / 'checkpoints').glob('ppo_*.zip')
@@ -83,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     todo = [s for s in steps_all if s >= args.min_steps and s not in seen][::args.every]
     for steps in todo:
         t0 = time.perf_counter()
-        folder = export_checkpoint(run, steps)
+        folder = export_checkpoint(run, steps, input_range)
         rows = run_walk_table(args.duration, policy=load_policy(folder))
         row = {'steps': steps, 'policy': str(folder), 'duration_s': args.duration,
                **score(rows), 'wall_s': round(time.perf_counter() - t0, 1)}
@@ -92,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{steps}: no fall {row['no_fall']}/45, within 10 % {row['within_10pct']}, "
               f"hip r {row['hip_r']}, knee r {row['knee_r']}, angles r {row['hip_angle_r']} / "
               f"{row['knee_angle_r']} ({row['wall_s']} s); failed: "
-              f"{', '.join(row['failed'])}", flush=True)
+              f"{', '.join(row['failed'])}; off speed: {', '.join(row['off_speed'])}", flush=True)
     ranked = sorted(done, key=lambda d: (d['no_fall'] + d['within_10pct'],
                                          (d['hip_r'] or 0) + (d['knee_r'] or 0)), reverse=True)
     print('ranked (no_fall + within_10pct, then hip r + knee r):')

@@ -44,6 +44,20 @@ def test_smoke_training_writes_log_checkpoint_and_policy(tmp_path):
     assert {'mujoco', 'stable_baselines3', 'torch'} <= set(card['versions'])
 
 
+def test_smoke_training_with_the_speed_loop_records_the_input_range(tmp_path):
+    out = tmp_path / 'hcn'
+    assert main(['train-hcn', '--smoke', '--speed-regulation', '--speed-input-range', '0.5',
+                 '2.3', '--out', str(out)]) == 0
+    state = json.loads((out / 'train_state.json').read_text())
+    assert state['speed_regulation'] is True and state['speed_input_range_mps'] == [0.5, 2.3]
+    card = load_policy(out / 'policy_latest').card
+    assert card['speed_input_range_mps'] == [0.5, 2.3]
+    assert card['training']['config']['speed_regulation'] is True
+    plain = tmp_path / 'plain'
+    assert main(['train-hcn', '--smoke', '--out', str(plain)]) == 0
+    assert 'speed_input_range_mps' not in load_policy(plain / 'policy_latest').card
+
+
 def test_export_matches_sb3_deterministic_action(tmp_path):
     import torch
     from stable_baselines3 import PPO

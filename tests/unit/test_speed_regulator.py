@@ -1,12 +1,17 @@
-"""Speed regulator: PI law, limits, reset; the runner applies it to the policy's speed input."""
+"""Speed regulator: PI law, limits, reset; the env and runner apply it to the speed input."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 
+from exo_sim.core.env import ExoWalkEnv
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.runner import SimRunner, WalkConfig
+from exo_sim.core.runner import SimRunner, speed_input_range_mps, WalkConfig
 from exo_sim.core.speed_regulator import SpeedRegulator, SpeedRegulatorConfig
+from exo_sim.core.train import TrainConfig
 
 
 def test_pi_law_raises_the_input_when_too_slow_and_respects_the_limits():
@@ -68,3 +73,44 @@ def test_runner_feeds_the_regulated_speed_to_the_policy_observation():
     for _ in range(60):
         fixed.step()
     assert all(v == pytest.approx(1.2) for v in seen)
+
+
+def test_runner_bounds_the_input_to_the_policy_card_range():
+    def policy(obs):
+        return [0.0] * 6
+
+    policy.card = {}
+    assert speed_input_range_mps(policy) == (0.65, 2.0)  # policies trained without the loop
+    assert speed_input_range_mps(None) == (0.65, 2.0)
+    policy.card = {'speed_input_range_mps': [0.45, 2.4]}
+    runner = SimRunner(WalkConfig(speed_mps=2.0), policy)
+    assert runner.env.regulator.config.min_input_mps == pytest.approx(0.45)
+    # the untrained body falls behind: the input may now rise above 2.0, up to 2.4
+    inputs = [runner.step().speed_input_mps for _ in range(80)]
+    assert max(inputs) > 2.0
+    assert max(inputs) <= 2.4 + 1e-9
+
+
+def test_env_regulates_the_input_and_rewards_the_commanded_speed():
+    env = ExoWalkEnv(speed_regulator=SpeedRegulatorConfig(min_input_mps=0.45,
+                                                          max_input_mps=2.4))
+    obs, _ = env.reset(seed=0, options={'speed_mps': 1.2, 'phase': 0.0})
+    assert obs[19] == pytest.approx(1.2)
+    for _ in range(40):  # zero actions: the body slows, the regulator raises the input
+        obs, _, terminated, _, info = env.step(np.zeros(6))
+        if terminated:
+            break
+    assert env.command_mps == pytest.approx(1.2)
+    assert env.speed_mps > 1.2
+    assert obs[19] == pytest.approx(env.speed_mps)
+    assert env.gait.speed_mps == pytest.approx(env.speed_mps)
+    expected = math.exp(-25.0 * (env.stride_speed_mps - env.command_mps) ** 2)
+    assert info['reward_terms']['speed'] == pytest.approx(expected)
+    plain = ExoWalkEnv()
+    plain.reset(seed=0, options={'speed_mps': 1.2, 'phase': 0.0})
+    for _ in range(40):
+        obs, *_ = plain.step(np.zeros(6))
+    assert plain.speed_mps == 1.2 and obs[19] == pytest.approx(1.2)
+    assert TrainConfig(out_dir='x').regulator_config() is None
+    cfg = TrainConfig(out_dir='x', speed_regulation=True, speed_input_range_mps=(0.5, 2.3))
+    assert cfg.regulator_config().max_input_mps == pytest.approx(2.3)

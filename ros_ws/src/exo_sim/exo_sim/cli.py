@@ -31,6 +31,13 @@ def _add_train(sub) -> None:
                    help='Adam step size (also applied to a resumed run)')
     p.add_argument('--reward-version', type=int, default=None,
                    help='reward of env.REWARD_VERSIONS (default: the newest)')
+    p.add_argument('--speed-regulation', action='store_true',
+                   help='train with the outer speed loop (speed_regulator.py) in the '
+                        'environment: the policy\'s speed input follows the measured speed')
+    p.add_argument('--speed-input-range', type=float, nargs=2, default=(0.45, 2.4),
+                   metavar=('LO', 'HI'),
+                   help='bounds of the regulated speed input during training, m/s '
+                        '(default 0.45 2.4; with --speed-regulation)')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     p.set_defaults(func=_run_train)
@@ -50,15 +57,18 @@ def _run_train(args) -> int:
     from exo_sim.core.env import REWARD_VERSION
     out = args.out or default_out_dir()
     version = args.reward_version or REWARD_VERSION
+    regulation = {'speed_regulation': args.speed_regulation,
+                  'speed_input_range_mps': tuple(args.speed_input_range)}
     if args.smoke:
         cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2, n_steps=128,
                           batch_size=128, n_epochs=2, checkpoint_s=1e9, resume=args.resume,
-                          reward_version=version, learning_rate=args.learning_rate)
+                          reward_version=version, learning_rate=args.learning_rate,
+                          **regulation)
     else:
         cfg = TrainConfig(out_dir=out, total_steps=args.steps, seed=args.seed,
                           n_envs=args.n_envs, checkpoint_s=args.checkpoint_s,
                           resume=args.resume, reward_version=version,
-                          learning_rate=args.learning_rate)
+                          learning_rate=args.learning_rate, **regulation)
     try:
         train(cfg)
     except KeyboardInterrupt:

@@ -16,7 +16,7 @@ Observation (float32, 23):
 | 11-16 | joint velocities, same order | rad/s |
 | 17    | sin(2 pi phase)      | 1     |
 | 18    | cos(2 pi phase)      | 1     |
-| 19    | commanded speed      | m/s   |
+| 19    | speed input (the commanded speed, or the speed regulator's output) | m/s |
 | 20    | slope (incline +)    | rad   |
 | 21-22 | foot contact left, right (normal force > 20 N) | 0/1 |
 
@@ -46,6 +46,11 @@ moment imitation 0.25, pose 0.25 and no effort term, and on slopes steeper than 
 term is held at 1 (the Schwartz moments are level-ground moments, no target there).
 ``ExoWalkEnv(reward_version=...)`` selects one.
 
+Speed loop (``speed_regulator``, off by default): the outer PI loop of
+:mod:`exo_sim.core.speed_regulator` sets the speed input (obs 19, and the reference gait's
+time scaling) every step from the measured forward speed, as walks run it; ``v_cmd`` in the
+speed reward and the pelvis support stays the episode's commanded speed.
+
 Termination (fall): pelvis height < 0.7 x leg length or |trunk pitch| > 0.7 rad. Truncation:
 ``max_episode_steps``.
 
@@ -70,6 +75,7 @@ from exo_sim.core.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MIN_HEIGHT_M, 
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.reference import ReferenceGait, ReferenceLibrary
 from exo_sim.core.simulator import HumanSim, SimConfig, StepInfo
+from exo_sim.core.speed_regulator import SpeedRegulator, SpeedRegulatorConfig
 
 OBS_NAMES = (
     'pelvis_height_rel_m', 'trunk_pitch_rad', 'pelvis_vx_mps', 'pelvis_vz_mps',
@@ -164,6 +170,10 @@ class ExoWalkEnv(gym.Env):
     :param reward_version: key of REWARD_VERSIONS.
     :param sim_factory: builds the simulator for a body/slope config (default
         :class:`HumanSim`; the musculoskeletal tier passes its muscle simulator).
+    :param speed_regulator: None = the speed input (obs 19) is the commanded speed; else a
+        :class:`SpeedRegulator` with these settings sets the input every step from the measured
+        speed (training with the outer speed loop in the environment, as walks run it); the
+        speed reward always compares with the commanded speed.
     """
 
     metadata = {'render_modes': []}
@@ -172,8 +182,11 @@ class ExoWalkEnv(gym.Env):
                  assist_scale: float = 0.0, sim_config: SimConfig = SimConfig(),
                  random_phase_init: bool = True,
                  reward_version: int = REWARD_VERSION,
-                 sim_factory: Callable[[SimConfig], HumanSim] = HumanSim) -> None:
+                 sim_factory: Callable[[SimConfig], HumanSim] = HumanSim,
+                 speed_regulator: SpeedRegulatorConfig | None = None) -> None:
         super().__init__()
+        self.speed_regulator_config = speed_regulator
+        self.regulator: SpeedRegulator | None = None
         if reward_version not in REWARD_VERSIONS:
             raise ConfigError(f'reward_version must be one of {sorted(REWARD_VERSIONS)}, '
                               f'got {reward_version}')
@@ -190,7 +203,8 @@ class ExoWalkEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (len(ACTION_NAMES),), np.float32)
         self.sim: HumanSim | None = None
         self.gait: ReferenceGait | None = None
-        self.speed_mps = 1.2
+        self.speed_mps = 1.2  # the policy's speed input (obs 19), m/s
+        self.command_mps = 1.2  # the commanded speed of the episode, m/s
         self.stride_speed_mps = 1.2
         self.slope_deg = 0.0
         self.phase = 0.0
@@ -225,6 +239,9 @@ class ExoWalkEnv(gym.Env):
         rng = self.np_random
         r = self.ranges
         self.speed_mps = float(opts.get('speed_mps', r.draw_speed_mps(rng)))
+        self.command_mps = self.speed_mps
+        self.regulator = (None if self.speed_regulator_config is None else
+                          SpeedRegulator(self.command_mps, self.speed_regulator_config))
         self.slope_deg = float(opts.get('slope_deg', rng.choice(np.asarray(r.slopes_deg))))
         height, mass = body_from_size(rng.uniform(*r.size))
         height = float(opts.get('height_m', height))
@@ -251,17 +268,20 @@ class ExoWalkEnv(gym.Env):
                                      'height_m': height, 'mass_kg': mass}
 
     def set_speed_input(self, speed_mps: float) -> np.ndarray:
-        """Change the commanded speed mid-episode (speed regulation); returns the observation.
+        """Change the policy's speed input mid-episode (speed regulation); returns the obs.
 
-        The reference gait is rebuilt for the new speed (stride period, Froude-interpolated
+        The commanded speed (:attr:`command_mps`, the speed reward's target) stays. The
+        reference gait is rebuilt for the new speed (stride period, Froude-interpolated
         profiles); the phase (in cycles) continues, so the reference stays continuous. The
         stride-averaged speed and the episode go on unchanged.
         """
-        speed_mps = float(speed_mps)
+        self._apply_speed_input(float(speed_mps))
+        return self._observation()
+
+    def _apply_speed_input(self, speed_mps: float) -> None:
         if speed_mps != self.speed_mps:
             self.speed_mps = speed_mps
             self.gait = self.library.gait(speed_mps, self.sim.body.leg_length_m)
-        return self._observation()
 
     def reference_targets(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the reference joint angles and velocities (6,) at the current phase."""
@@ -286,6 +306,8 @@ class ExoWalkEnv(gym.Env):
         # exponential average over one stride period (time constant = stride period)
         self.stride_speed_mps += stride_fraction * (vx - self.stride_speed_mps)
         reward, terms = self._reward(info_step)
+        if self.regulator is not None:
+            self._apply_speed_input(self.regulator.update(float(vx), sim.config.control_dt_s))
         fell = bool(z < FALL_HEIGHT_FRACTION * sim.body.leg_length_m
                     or abs(pitch) > FALL_PITCH_RAD or not np.isfinite(sim.data.qpos).all())
         truncated = self.steps >= self.max_episode_steps
@@ -302,7 +324,7 @@ class ExoWalkEnv(gym.Env):
         m = sim.body.mass_kg
         z_ref = 0.97 * sim.body.leg_length_m
         fz = m * (60.0 * (z_ref - z) - 8.0 * vz)
-        fx = m * 4.0 * (self.speed_mps - vx)
+        fx = m * 4.0 * (self.command_mps - vx)
         lim = self.assist_scale * ASSIST_MAX_FORCE_PER_KG * m
         fz = float(np.clip(fz, 0.0, lim))
         fx = float(np.clip(fx, -lim, lim))
@@ -330,10 +352,10 @@ class ExoWalkEnv(gym.Env):
         loaded = self._contact > 0.5
         grf_bw = float(step.grf_n.sum()) / (mass * 9.81)
         if self.reward_version >= 3:
-            speed = math.exp(-25.0 * (self.stride_speed_mps - self.speed_mps) ** 2)
+            speed = math.exp(-25.0 * (self.stride_speed_mps - self.command_mps) ** 2)
             pitch_ref = UPHILL_LEAN * max(math.radians(self.slope_deg), 0.0)
         else:
-            speed = math.exp(-4.0 * (vx - self.speed_mps) ** 2)
+            speed = math.exp(-4.0 * (vx - self.command_mps) ** 2)
             pitch_ref = 0.0
         terms = {
             'pose': math.exp(-2.0 * float(np.sum((q - q_ref) ** 2))),

@@ -17,13 +17,13 @@ from typing import Callable
 import numpy as np
 
 from exo_sim.core.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
-from exo_sim.core.env import ExoWalkEnv, TaskRanges
+from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, TaskRanges
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.policy import load_policy, WalkPolicy
 from exo_sim.core.sensors import sensed_angles
 from exo_sim.core.simulator import HumanSim, SimConfig
-from exo_sim.core.speed_regulator import SpeedRegulator
+from exo_sim.core.speed_regulator import SpeedRegulatorConfig
 
 DEFAULT_POLICY_NAME = 'human_policy'
 
@@ -37,8 +37,9 @@ class WalkConfig:
     :param actuation_delay_s: exo command to torque delay. :param seed: env seed.
     :param control_dt_s: control period (100 Hz default). :param physics_dt_s: MuJoCo step.
     :param speed_regulation: an outer PI loop sets the policy's speed input so that the mean
-        speed follows ``speed_mps`` (:mod:`exo_sim.core.speed_regulator`); False = the policy
-        gets ``speed_mps`` unchanged.
+        speed follows ``speed_mps`` (:mod:`exo_sim.core.speed_regulator`), within the speed
+        input range the policy was trained on (:func:`speed_input_range_mps`); False = the
+        policy gets ``speed_mps`` unchanged.
     """
 
     speed_mps: float = 1.2
@@ -90,6 +91,17 @@ class StepRecord:
     speed_input_mps: float = 0.0
 
 
+def speed_input_range_mps(policy: WalkPolicy | None) -> tuple[float, float]:
+    """Return the (lo, hi) speed inputs in m/s that the policy was trained on.
+
+    That is its card's ``speed_input_range_mps`` (written by a training run with the speed
+    loop in the environment), else the commanded range of the task distribution, 0.65-2.0.
+    """
+    card = getattr(policy, 'card', None) or {}
+    lo, hi = card.get('speed_input_range_mps', FULL_RANGES.speed_mps)
+    return float(lo), float(hi)
+
+
 def default_policy_dir() -> Path | None:
     """models/human_policy of the repository, if present (EXO_REPO_ROOT or above this file)."""
     roots = [Path(os.environ['EXO_REPO_ROOT'])] if os.environ.get('EXO_REPO_ROOT') else []
@@ -128,10 +140,12 @@ class SimRunner:
                           control_dt_s=config.control_dt_s,
                           actuation_delay_s=config.actuation_delay_s)
         ranges = TaskRanges(speed_mps=(config.speed_mps, config.speed_mps))
+        lo, hi = speed_input_range_mps(policy)
+        regulator = (SpeedRegulatorConfig(min_input_mps=lo, max_input_mps=hi)
+                     if config.speed_regulation else None)
         self.env = ExoWalkEnv(ranges, max_episode_steps=2 ** 62, assist_scale=0.0,
                               sim_config=sim_cfg, random_phase_init=False,
-                              sim_factory=sim_factory)
-        self.regulator = SpeedRegulator(config.speed_mps) if config.speed_regulation else None
+                              sim_factory=sim_factory, speed_regulator=regulator)
         self.resets = 0
         self.reset()
         #: reference gait of the commanded speed (summaries compare with it)
@@ -145,8 +159,6 @@ class SimRunner:
             'mass_kg': c.mass_kg, 'phase': 0.0})
         self.resets += 1
         self.fell = False
-        if self.regulator is not None:
-            self.regulator.reset()
         return self.obs
 
     @property
@@ -174,14 +186,11 @@ class SimRunner:
         """Advance one control step with the policy's action (zeros without a policy)."""
         action = self.policy(self.obs) if self.policy is not None else np.zeros(6)
         speed_input = self.env.speed_mps
+        # the env's speed regulator (if on) sets the input for the next step
         self.obs, _, terminated, _, info = self.env.step(action)
         self.fell = bool(terminated)
         sim = self.env.sim
         (x, _, _), (vx, _, _) = sim.root_state()
-        if self.regulator is not None and not self.fell:
-            speed_in = self.regulator.update(float(vx), self.config.control_dt_s)
-            if speed_in != self.env.speed_mps:  # the observation changes only with the input
-                self.obs = self.env.set_speed_input(speed_in)
         st = self.env.last_info
         return StepRecord(time_s=sim.time_s, angle_rad=sensed_angles(sim.joint_angles()),
                           velocity_rad_s=sim.joint_velocities(), bio_nm=st.bio_nm,

@@ -41,6 +41,7 @@ import numpy as np
 
 from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, REWARD_VERSION, TaskRanges
 from exo_sim.core.policy import save_policy, WalkPolicy
+from exo_sim.core.speed_regulator import SpeedRegulatorConfig
 
 STAGES = (
     (0.30, TaskRanges(speed_mps=(1.0, 1.4), slopes_deg=(0.0,), size=(0.4, 0.6))),
@@ -80,6 +81,17 @@ class TrainConfig:
     resume: bool = False
     curriculum_steps: int | None = None
     reward_version: int = REWARD_VERSION
+    #: the outer speed loop in the environment (env.py ``speed_regulator``), with the speed
+    #: input bounded to ``speed_input_range_mps`` (m/s); the gains are SpeedRegulatorConfig's
+    speed_regulation: bool = False
+    speed_input_range_mps: tuple[float, float] = (0.45, 2.4)
+
+    def regulator_config(self) -> SpeedRegulatorConfig | None:
+        """Return the environment's speed regulator settings (None without regulation)."""
+        if not self.speed_regulation:
+            return None
+        lo, hi = self.speed_input_range_mps
+        return SpeedRegulatorConfig(min_input_mps=lo, max_input_mps=hi)
 
 
 def stage_for(p: float) -> tuple[int, TaskRanges]:
@@ -97,8 +109,14 @@ def assist_for(p: float, cfg: TrainConfig) -> float:
     return max(0.0, cfg.assist_start * (1.0 - p / cfg.assist_end_fraction))
 
 
-def export_policy(model, vecnorm, folder: Path, extra: dict) -> Path:
-    """Write the SB3 actor mean + VecNormalize obs stats as a safetensors policy."""
+def export_policy(model, vecnorm, folder: Path, extra: dict, *,
+                  speed_input_range_mps: tuple[float, float] | None = None) -> Path:
+    """Write the SB3 actor mean + VecNormalize obs stats as a safetensors policy.
+
+    :param speed_input_range_mps: (lo, hi) m/s of a policy trained with the speed loop in the
+        environment; recorded in the card, where walks take their regulator's bounds from
+        (:func:`exo_sim.core.runner.speed_input_range_mps`).
+    """
     pol = model.policy
     layers = [m for m in pol.mlp_extractor.policy_net if hasattr(m, 'weight')]
     weights = [(m.weight.detach().numpy(), m.bias.detach().numpy()) for m in layers]
@@ -106,6 +124,8 @@ def export_policy(model, vecnorm, folder: Path, extra: dict) -> Path:
                     pol.action_net.bias.detach().numpy()))
     policy = WalkPolicy(weights, activation='tanh', obs_mean=vecnorm.obs_rms.mean,
                         obs_var=vecnorm.obs_rms.var, clip_obs=float(vecnorm.clip_obs))
+    if speed_input_range_mps is not None:
+        extra = {**extra, 'speed_input_range_mps': [float(v) for v in speed_input_range_mps]}
     return save_policy(folder, policy, extra)
 
 
@@ -141,7 +161,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
         def _f():
             env = ExoWalkEnv(STAGES[0][1], max_episode_steps=cfg.max_episode_steps,
                              assist_scale=cfg.assist_start,
-                             reward_version=cfg.reward_version)
+                             reward_version=cfg.reward_version,
+                             speed_regulator=cfg.regulator_config())
             env.reset(seed=cfg.seed * 1000 + i)
             return env
         return _f
@@ -191,12 +212,17 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
             'training': {'steps': int(steps), 'seed': cfg.seed, 'stage': stage_for(p)[0],
                          'assist_scale_at_export': assist_for(p, cfg),
                          'config': {k: (list(v) if isinstance(v, tuple) else v)
-                                    for k, v in cfg.__dict__.items()}}})
+                                    for k, v in cfg.__dict__.items()}}},
+                      speed_input_range_mps=(cfg.speed_input_range_mps
+                                             if cfg.speed_regulation else None))
         state_path.write_text(json.dumps({'total_steps': cfg.total_steps, 'seed': cfg.seed,
                                           'curriculum_steps': curriculum_steps,
                                           'last_checkpoint': str(zip_path),
                                           'last_vecnorm': str(vn_path),
-                                          'steps': int(steps)}, indent=2))
+                                          'steps': int(steps),
+                                          'speed_regulation': cfg.speed_regulation,
+                                          'speed_input_range_mps': list(
+                                              cfg.speed_input_range_mps)}, indent=2))
         return zip_path
 
     class Callback(BaseCallback):
