@@ -12,7 +12,7 @@ from exo_sim.cli import main
 from exo_sim.core.env import ExoWalkEnv
 from exo_sim.core.errors import PolicyFileError
 from exo_sim.core.policy import CARD_FILE, load_policy
-from exo_sim.core.train import assist_for, export_policy, stage_for, TrainConfig
+from exo_sim.core.train import assist_for, export_policy, ranges_for, stage_for, TrainConfig
 
 
 def test_smoke_training_writes_log_checkpoint_and_policy(tmp_path):
@@ -106,6 +106,15 @@ def test_curriculum_anneals_assist_to_zero_and_ends_on_full_task():
     assert full.speed_mps == (0.65, 2.0) and set(full.slopes_deg) == {-10, -5, 0, 5, 10}
     assert set(stage_for(1.0)[1].slopes_deg) == {-10, -5, 0, 5, 10}
     assert stage_for(1.0)[1].size == (0.0, 1.0)
+
+
+def test_late_slopes_replace_the_slopes_beyond_the_curriculum_only():
+    cfg = TrainConfig(out_dir='x', late_slopes_deg=(10.0, 10.0, 0.0))
+    assert ranges_for(0.5, cfg) == stage_for(0.5)[1]  # inside the curriculum: unchanged
+    late = ranges_for(2.0, cfg)
+    assert late.slopes_deg == (10.0, 10.0, 0.0)
+    assert late.slow_fraction == stage_for(2.0)[1].slow_fraction
+    assert ranges_for(2.0, TrainConfig(out_dir='x')) == stage_for(2.0)[1]
 
 
 def test_training_logs_of_resumed_jobs_are_joined_at_the_resume_point(tmp_path):

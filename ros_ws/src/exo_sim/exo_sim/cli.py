@@ -38,6 +38,10 @@ def _add_train(sub) -> None:
                    metavar=('LO', 'HI'),
                    help='bounds of the regulated speed input during training, m/s '
                         '(default 0.45 2.4; with --speed-regulation)')
+    p.add_argument('--late-slopes', default=None,
+                   help='comma-separated slopes (deg) drawn beyond the curriculum; repeat one '
+                        'to draw it more often (default -10,-10,-5,0,5,10,10; write '
+                        '--late-slopes=-10,...)')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     p.set_defaults(func=_run_train)
@@ -58,7 +62,9 @@ def _run_train(args) -> int:
     out = args.out or default_out_dir()
     version = args.reward_version or REWARD_VERSION
     regulation = {'speed_regulation': args.speed_regulation,
-                  'speed_input_range_mps': tuple(args.speed_input_range)}
+                  'speed_input_range_mps': tuple(args.speed_input_range),
+                  'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
+                                      if args.late_slopes else None)}
     if args.smoke:
         cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2, n_steps=128,
                           batch_size=128, n_epochs=2, checkpoint_s=1e9, resume=args.resume,

@@ -20,6 +20,10 @@ stage 2 (p < 1): the full task (0.65-2.0 m/s, five slopes, full body range); sta
 twice as often; stage 4 (p >= 1.59, i.e. from 6.36 M steps of a 4 M curriculum, where the
 shipped run switched to reward version 3): as stage 3, and a third of the episodes command a
 speed from the slowest 0.3 m/s of the range (0.65-0.95 m/s), which the policy tracked worst.
+``late_slopes_deg`` (``--late-slopes``) replaces the slope list of stages 3 and 4.
+With ``speed_regulation`` (``--speed-regulation``) every environment runs the outer speed loop
+of walks (speed_regulator.py), the speed input bounded to ``speed_input_range_mps``
+(``--speed-input-range``, default 0.45-2.4 m/s), which the exported card records.
 The pelvis support (env.py) is annealed linearly from ``assist_start`` at p = 0 to 0 at
 p = ``assist_end_fraction`` and is 0 afterwards, so the final policy trains without it.
 
@@ -30,7 +34,7 @@ only checkpoints this training job wrote itself. Committed models are the safete
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import json
 import math
 import os
@@ -85,6 +89,9 @@ class TrainConfig:
     #: input bounded to ``speed_input_range_mps`` (m/s); the gains are SpeedRegulatorConfig's
     speed_regulation: bool = False
     speed_input_range_mps: tuple[float, float] = (0.45, 2.4)
+    #: slopes drawn beyond the curriculum (stages 3 and 4; repeat one to draw it more often),
+    #: None = the stages' own (-10, -10, -5, 0, 5, 10, 10)
+    late_slopes_deg: tuple[float, ...] | None = None
 
     def regulator_config(self) -> SpeedRegulatorConfig | None:
         """Return the environment's speed regulator settings (None without regulation)."""
@@ -100,6 +107,14 @@ def stage_for(p: float) -> tuple[int, TaskRanges]:
         if p < end:
             return i, ranges
     return len(STAGES) - 1, STAGES[-1][1]
+
+
+def ranges_for(p: float, cfg: TrainConfig) -> TaskRanges:
+    """Task ranges at training fraction p: the stage's, with ``cfg.late_slopes_deg`` from 3 on."""
+    stage, ranges = stage_for(p)
+    if stage >= 3 and cfg.late_slopes_deg:
+        ranges = replace(ranges, slopes_deg=tuple(cfg.late_slopes_deg))
+    return ranges
 
 
 def assist_for(p: float, cfg: TrainConfig) -> float:
@@ -239,8 +254,7 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
 
         def _on_rollout_start(self) -> None:
             p = self.num_timesteps / curriculum_steps
-            stage, ranges = stage_for(p)
-            self.training_env.env_method('set_ranges', ranges)
+            self.training_env.env_method('set_ranges', ranges_for(p, cfg))
             self.training_env.env_method('set_assist_scale', assist_for(p, cfg))
 
         def _on_step(self) -> bool:
