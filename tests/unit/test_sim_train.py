@@ -133,3 +133,48 @@ def test_training_logs_of_resumed_jobs_are_joined_at_the_resume_point(tmp_path):
         [100, 200, 250, 300]
     with pytest.raises(PolicyFileError, match='no training log'):
         read_training_logs([tmp_path / 'missing.csv'])
+
+
+def _mlp_policy(rng, sizes=(23, 8, 6), card=None):
+    from exo_sim.core.policy import WalkPolicy
+    weights = [(rng.normal(size=(o, i)), rng.normal(size=o)) for i, o in zip(sizes, sizes[1:])]
+    return WalkPolicy(weights, activation='tanh', obs_mean=rng.normal(size=23),
+                      obs_var=rng.uniform(0.5, 2.0, size=23), clip_obs=10.0, card=card)
+
+
+def test_average_policies_is_the_parameter_mean_and_rejects_other_architectures():
+    from exo_sim.core.policy import average_policies
+    rng = np.random.default_rng(3)
+    a, b = _mlp_policy(rng), _mlp_policy(rng)
+    same = average_policies([a, a])
+    obs = rng.normal(size=23)
+    np.testing.assert_allclose(same(obs), a(obs), atol=1e-12)
+    mid = average_policies([a, b])
+    for (wa, ba), (wb, bb), (wm, bm) in zip(a.weights, b.weights, mid.weights):
+        np.testing.assert_allclose(wm, (wa + wb) / 2)
+        np.testing.assert_allclose(bm, (ba + bb) / 2)
+    np.testing.assert_allclose(mid.obs_mean, (a.obs_mean + b.obs_mean) / 2)
+    var = lambda p: 1.0 / p.obs_scale ** 2 - 1e-8  # noqa: E731
+    np.testing.assert_allclose(var(mid), (var(a) + var(b)) / 2)
+    with pytest.raises(PolicyFileError, match='architecture'):
+        average_policies([a, _mlp_policy(rng, sizes=(23, 4, 6))])
+    with pytest.raises(PolicyFileError):
+        average_policies([])
+
+
+def test_average_policy_cli_records_its_sources_and_keeps_the_input_range(tmp_path):
+    from exo_sim.core.policy import save_policy
+    rng = np.random.default_rng(4)
+    folders = []
+    for i, steps in enumerate((100, 200)):
+        folders.append(str(save_policy(tmp_path / f'p{i}', _mlp_policy(rng), {
+            'training': {'steps': steps}, 'speed_input_range_mps': [0.45, 2.15]})))
+    assert main(['average-policy', '--out', str(tmp_path / 'avg'), *folders]) == 0
+    card = load_policy(tmp_path / 'avg').card
+    assert card['speed_input_range_mps'] == [0.45, 2.15]
+    assert card['training']['steps'] == 200  # the newest source's record
+    assert [s['steps'] for s in card['training']['averaged_from']] == [100, 200]
+    save_policy(tmp_path / 'other', _mlp_policy(rng), {'training': {'steps': 300}})
+    assert main(['average-policy', '--out', str(tmp_path / 'bad'), folders[0],
+                 str(tmp_path / 'other')]) == 2  # trained with different speed-input ranges
+    assert not (tmp_path / 'bad').exists()

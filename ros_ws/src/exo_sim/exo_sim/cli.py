@@ -110,12 +110,46 @@ def _run_publish(args) -> int:
     return 0
 
 
+def _add_average(sub) -> None:
+    p = sub.add_parser('average-policy',
+                       help='average the parameters of exported checkpoints of one run')
+    p.add_argument('--out', required=True, help='policy folder to write')
+    p.add_argument('policies', nargs='+', help='exported policy folders (oldest first)')
+    p.set_defaults(func=_run_average)
+
+
+def _run_average(args) -> int:
+    from exo_sim.core.errors import PolicyFileError
+    from exo_sim.core.policy import average_policies, load_policy, save_policy
+    try:
+        policies = [load_policy(f) for f in args.policies]
+        ranges = {tuple(p.card.get('speed_input_range_mps', ())) for p in policies}
+        if len(ranges) > 1:
+            raise PolicyFileError(f'the policies were trained with different speed-input '
+                                  f'ranges: {sorted(ranges)}')
+        avg = average_policies(policies)
+    except PolicyFileError as err:
+        print(f'average-policy: {err}', file=sys.stderr)
+        return 2
+    last = policies[-1].card
+    extra = {'training': {**last.get('training', {}),
+                          'averaged_from': [{'policy': p.card['path'],
+                                             'steps': p.card.get('training', {}).get('steps')}
+                                            for p in policies]}}
+    if 'speed_input_range_mps' in last:
+        extra['speed_input_range_mps'] = last['speed_input_range_mps']
+    save_policy(args.out, avg, extra)
+    print(f'average-policy: {len(policies)} policies -> {args.out}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Parser with all subcommands."""
     parser = argparse.ArgumentParser(prog='exo-sim', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     _add_train(sub)
     _add_publish(sub)
+    _add_average(sub)
     from exo_sim import cli_mcn, cli_train_ecn, cli_walk
     cli_train_ecn.add_parser(sub)
     cli_walk.add_parser(sub)

@@ -116,3 +116,31 @@ def load_policy(folder: str | os.PathLike) -> WalkPolicy:
     return WalkPolicy(weights, activation=card['architecture']['activation'],
                       obs_mean=np.array(norm['mean']), obs_var=np.array(norm['var']),
                       clip_obs=float(norm['clip']), card=card)
+
+
+def average_policies(policies: list[WalkPolicy]) -> WalkPolicy:
+    """Average the parameters of policies of one architecture (checkpoint averaging).
+
+    Every layer's weights and biases and the observation normalization (mean, variance) are
+    the arithmetic means over ``policies`` (checkpoints of one training run, whose
+    normalization statistics differ little); the returned policy has an empty card.
+
+    :raises PolicyFileError: fewer than one policy, or architectures or activations differ.
+    """
+    if not policies:
+        raise PolicyFileError('average_policies needs at least one policy')
+    first = policies[0]
+    shapes = [(w.shape, b.shape) for w, b in first.weights]
+    for p in policies[1:]:
+        if [(w.shape, b.shape) for w, b in p.weights] != shapes or \
+                p.activation != first.activation or p.clip_obs != first.clip_obs:
+            raise PolicyFileError('policies to average differ in architecture, activation or '
+                                  f'observation clip: {p.card.get("path", "?")} vs '
+                                  f'{first.card.get("path", "?")}')
+    weights = [(np.mean([p.weights[i][0] for p in policies], axis=0),
+                np.mean([p.weights[i][1] for p in policies], axis=0))
+               for i in range(len(shapes))]
+    obs_var = np.mean([1.0 / p.obs_scale ** 2 - 1e-8 for p in policies], axis=0)
+    return WalkPolicy(weights, activation=first.activation,
+                      obs_mean=np.mean([p.obs_mean for p in policies], axis=0),
+                      obs_var=obs_var, clip_obs=first.clip_obs)
