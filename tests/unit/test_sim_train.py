@@ -35,6 +35,7 @@ def test_smoke_training_writes_log_checkpoint_and_policy(tmp_path):
     resumed = PPO.load(state2['last_checkpoint'], device='cpu')
     assert resumed.learning_rate == pytest.approx(1e-4)
     assert resumed.lr_schedule(1.0) == pytest.approx(1e-4)
+    assert resumed.seed == 0
     # publishing completes the card with the training record and keeps it loadable
     assert main(['publish-policy', '--run', str(out), '--out', str(tmp_path / 'model'),
                  '--command', 'exo-sim train-hcn --smoke']) == 0
@@ -42,6 +43,12 @@ def test_smoke_training_writes_log_checkpoint_and_policy(tmp_path):
     assert card['training']['total_env_steps'] == state2['steps']
     assert card['training']['command'] == 'exo-sim train-hcn --smoke'
     assert {'mujoco', 'stable_baselines3', 'torch'} <= set(card['versions'])
+
+    # a resumed job with another seed reseeds (PPO.load restores the checkpoint's seed)
+    assert main(['train-hcn', '--smoke', '--resume', '--seed', '3', '--out', str(out)]) == 0
+    reseeded = PPO.load(json.loads((out / 'train_state.json').read_text())['last_checkpoint'],
+                        device='cpu')
+    assert reseeded.seed == 3
 
 
 def test_smoke_training_with_the_speed_loop_records_the_input_range(tmp_path):

@@ -199,6 +199,11 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
             model = PPO.load(last, env=venv, device='cpu', custom_objects={
                 'learning_rate': lr, 'lr_schedule': lambda _progress: lr})
             _load_vecnorm_state(venv, json.loads(Path(state['last_vecnorm']).read_text()))
+            if model.seed != cfg.seed:
+                # PPO.load reseeds the environments with the checkpoint's seed; a resumed job
+                # with another --seed gets other rollouts (e.g. fine-tunes to average)
+                model.seed = cfg.seed
+                model.set_random_seed(cfg.seed)
             print(f'resumed from {last} at {model.num_timesteps} steps', flush=True)
     if model is None:
         model = PPO('MlpPolicy', venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
