@@ -51,6 +51,8 @@ def test_input_is_quantized_and_never_above_a_slow_command_without_error():
         SpeedRegulatorConfig(tau_s=0.0)
     with pytest.raises(ConfigError):
         SpeedRegulatorConfig(kp=-1.0)
+    with pytest.raises(ConfigError, match='min_input_mps'):
+        SpeedRegulatorConfig(min_input_mps=2.0, max_input_mps=1.0)
 
 
 def test_runner_feeds_the_regulated_speed_to_the_policy_observation():

@@ -11,11 +11,14 @@ the same for the simulated human: it measures the forward speed averaged with a 
 
 with the integral limited to +/- ``integral_limit_mps`` and ``v_in`` clipped to
 ``[max(min_input_mps, v_cmd - max_deviation_mps), min(max_input_mps, v_cmd +
-max_deviation_mps)]`` (the bounds never exclude ``v_cmd`` itself). The bounds 0.65-2.0 m/s are
-the policy's trained speed range; outside it the policy falls (measured on the walk table: on
--10 deg at 0.65 m/s the loop slowed the input to 0.52-0.55 m/s and the walks fell after 6-7 s;
-on +10 deg at 2.0 m/s it raised the input to 2.1-2.4 m/s and two bodies that walk 30 s without
-the loop fell within 5 s). All speeds in m/s, times in s; pure Python, no ROS.
+max_deviation_mps)]`` (the bounds never exclude ``v_cmd`` itself). Walks take the input
+bounds from the policy (:func:`exo_sim.core.runner.speed_input_range_mps`): a policy trained
+with this loop in the environment records its range (0.45-2.15 m/s for the committed one); the
+defaults 0.65-2.0 m/s are the commanded range of a policy trained without it, outside which
+such a policy falls (measured with the 11.22 M policy: on -10 deg at 0.65 m/s the loop slowed
+the input to 0.52-0.55 m/s and the walks fell after 6-7 s; on +10 deg at 2.0 m/s it raised the
+input to 2.1-2.4 m/s and two bodies that walk 30 s without the loop fell within 5 s). All
+speeds in m/s, times in s; pure Python, no ROS.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ class SpeedRegulatorConfig:
     :param integral_limit_mps: bound of the integral term.
     :param max_deviation_mps: largest |v_in - v_cmd|.
     :param min_input_mps: smallest speed input (the policy's trained minimum).
-    :param max_input_mps: largest speed input (the policy's trained maximum).
+    :param max_input_mps: largest speed input (the policy's trained maximum, >= the minimum).
     :param quantum_mps: v_in is rounded to this step (the reference gait is rebuilt only when
         the rounded value changes).
     """
@@ -55,6 +58,9 @@ class SpeedRegulatorConfig:
                   self.quantum_mps)
         if not all(math.isfinite(v) and v >= 0.0 for v in values):
             raise ConfigError(f'speed regulator settings must be finite and >= 0, got {self}')
+        if self.min_input_mps > self.max_input_mps:
+            raise ConfigError(f'speed regulator min_input_mps {self.min_input_mps} > '
+                              f'max_input_mps {self.max_input_mps}')
         if self.tau_s <= 0.0 or self.quantum_mps <= 0.0:
             raise ConfigError('speed regulator tau_s and quantum_mps must be > 0, got '
                               f'{self.tau_s}, {self.quantum_mps}')
