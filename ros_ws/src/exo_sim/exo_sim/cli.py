@@ -34,10 +34,10 @@ def _add_train(sub) -> None:
     p.add_argument('--speed-regulation', action='store_true',
                    help='train with the outer speed loop (speed_regulator.py) in the '
                         'environment: the policy\'s speed input follows the measured speed')
-    p.add_argument('--speed-input-range', type=float, nargs=2, default=(0.45, 2.4),
+    p.add_argument('--speed-input-range', type=float, nargs=2, default=(0.45, 2.15),
                    metavar=('LO', 'HI'),
                    help='bounds of the regulated speed input during training, m/s '
-                        '(default 0.45 2.4; with --speed-regulation)')
+                        '(default 0.45 2.15, as the committed policy; with --speed-regulation)')
     p.add_argument('--late-slopes', default=None,
                    help='comma-separated slopes (deg) drawn beyond the curriculum; repeat one '
                         'to draw it more often (default -10,-10,-5,0,5,10,10; write '

@@ -23,7 +23,7 @@ speed from the slowest 0.3 m/s of the range (0.65-0.95 m/s), which the policy tr
 ``late_slopes_deg`` (``--late-slopes``) replaces the slope list of stages 3 and 4.
 With ``speed_regulation`` (``--speed-regulation``) every environment runs the outer speed loop
 of walks (speed_regulator.py), the speed input bounded to ``speed_input_range_mps``
-(``--speed-input-range``, default 0.45-2.4 m/s), which the exported card records.
+(``--speed-input-range``, default 0.45-2.15 m/s), which the exported card records.
 The pelvis support (env.py) is annealed linearly from ``assist_start`` at p = 0 to 0 at
 p = ``assist_end_fraction`` and is 0 afterwards, so the final policy trains without it.
 
@@ -88,7 +88,7 @@ class TrainConfig:
     #: the outer speed loop in the environment (env.py ``speed_regulator``), with the speed
     #: input bounded to ``speed_input_range_mps`` (m/s); the gains are SpeedRegulatorConfig's
     speed_regulation: bool = False
-    speed_input_range_mps: tuple[float, float] = (0.45, 2.4)
+    speed_input_range_mps: tuple[float, float] = (0.45, 2.15)
     #: slopes drawn beyond the curriculum (stages 3 and 4; repeat one to draw it more often),
     #: None = the stages' own (-10, -10, -5, 0, 5, 10, 10)
     late_slopes_deg: tuple[float, ...] | None = None
