@@ -267,18 +267,14 @@ class ExoWalkEnv(gym.Env):
         return self._observation(), {'speed_mps': self.speed_mps, 'slope_deg': self.slope_deg,
                                      'height_m': height, 'mass_kg': mass}
 
-    def set_speed_input(self, speed_mps: float) -> np.ndarray:
-        """Change the policy's speed input mid-episode (speed regulation); returns the obs.
+    def _apply_speed_input(self, speed_mps: float) -> None:
+        """Change the policy's speed input mid-episode (the speed regulator's output).
 
         The commanded speed (:attr:`command_mps`, the speed reward's target) stays. The
         reference gait is rebuilt for the new speed (stride period, Froude-interpolated
         profiles); the phase (in cycles) continues, so the reference stays continuous. The
         stride-averaged speed and the episode go on unchanged.
         """
-        self._apply_speed_input(float(speed_mps))
-        return self._observation()
-
-    def _apply_speed_input(self, speed_mps: float) -> None:
         if speed_mps != self.speed_mps:
             self.speed_mps = speed_mps
             self.gait = self.library.gait(speed_mps, self.sim.body.leg_length_m)

@@ -203,11 +203,11 @@ def walk_table_markdown(rows: list[dict], duration_s: float) -> str:
             cells.append(f"{'ok' if ok else 'fell'} {r['time_walked_s']:.1f} s, "
                          f"{r['mean_speed_mps']:.2f} m/s")
         lines.append(f'| {body} | {speed} | ' + ' | '.join(cells) + ' |')
-    n_ok = sum(1 for r in rows if not r['fell'] and r['time_walked_s'] >= duration_s - 1e-6)
-    n_speed = sum(1 for r in rows if not r['fell'] and r['time_walked_s'] >= duration_s - 1e-6
-                  and tracks_speed(r))
+    completed = [r for r in rows
+                 if not r['fell'] and r['time_walked_s'] >= duration_s - 1e-6]
+    n_speed = sum(1 for r in completed if tracks_speed(r))
     lines.append('')
-    lines.append(f'{n_ok} of {len(rows)} walks reached {duration_s:g} s without falling, '
-                 f'{n_speed} of them within 10 % of the commanded speed; cells: outcome, time '
-                 'walked, mean speed.')
+    lines.append(f'{len(completed)} of {len(rows)} walks reached {duration_s:g} s without '
+                 f'falling, {n_speed} of them within 10 % of the commanded speed; cells: '
+                 'outcome, time walked, mean speed.')
     return '\n'.join(lines) + '\n'
