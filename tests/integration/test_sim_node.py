@@ -43,17 +43,23 @@ class Probe:
         self.moments: list[JointState] = []
         self.commands: list[JointState] = []
         self.applied: list[JointState] = []
+        #: False after the window: only commands are still taken (see :meth:`drain_commands`)
+        self.recording = True
         self.node.create_subscription(JointState, 'joint_states', self._on_joint, qos)
-        self.node.create_subscription(JointState, 'biomech/joint_moments', self.moments.append,
-                                      qos)
+        self.node.create_subscription(JointState, 'biomech/joint_moments',
+                                      self._recorder(self.moments), qos)
         self.node.create_subscription(JointState, 'exo/torque_command', self.commands.append,
                                       reliable)
-        self.node.create_subscription(JointState, 'sim/exo_torque_applied', self.applied.append,
-                                      reliable)
+        self.node.create_subscription(JointState, 'sim/exo_torque_applied',
+                                      self._recorder(self.applied), reliable)
+
+    def _recorder(self, target: list):
+        return lambda msg: target.append(msg) if self.recording else None
 
     def _on_joint(self, msg):
-        self.joint_times.append(time.monotonic())
-        self.joints.append(msg)
+        if self.recording:
+            self.joint_times.append(time.monotonic())
+            self.joints.append(msg)
 
     def spin(self, duration_s=0.0):
         end = time.monotonic() + duration_s
@@ -65,6 +71,25 @@ class Probe:
         """Start the recording window; the commands are kept (see the matching check)."""
         for lst in (self.joint_times, self.joints, self.moments, self.applied):
             lst.clear()
+
+    def drain_commands(self, timeout_s: float) -> None:
+        """End the window, then take commands until one is as new as the last applied row.
+
+        An applied row (sim time T) carries a command stamped at most T - delay, so every
+        command it can carry has arrived once a command stamped >= T has. Commands of a lagging
+        test process, or re-sent by the reliable transport, can still be queued at the window's
+        end: without this the last applied rows match no command yet.
+        """
+        self.recording = False
+        if not self.applied:
+            return
+        last_s = _stamp_s(self.applied[-1])
+        wait_until(lambda: self.commands and _stamp_s(self.commands[-1]) >= last_s, timeout_s,
+                   spin=lambda: self.spin(0.05), what='commands up to the last applied row')
+
+
+def _stamp_s(msg: JointState) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 @pytest.fixture
@@ -89,6 +114,7 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
             what='a nonzero applied exo torque')
         probe.clear()
         probe.spin(4.0)
+        probe.drain_commands(timeout_s=20.0)
         assert sim.returncode is None, sim.output()
         assert ecn.returncode is None, ecn.output()
     finally:
@@ -105,7 +131,7 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     msg = probe.joints[-1]
     assert msg.name[:4] == HIP_KNEE
     assert len(msg.position) == len(msg.name) == len(msg.velocity)
-    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in probe.joints])
+    stamps = np.array([_stamp_s(m) for m in probe.joints])
     steps = np.diff(stamps)
     assert np.all(steps > 0)
     assert np.median(steps) == pytest.approx(0.01, abs=1e-6)  # 100 Hz of simulated time
@@ -128,7 +154,12 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     # the 90 % leaves room for rows at the window's edges
     checked = nonzero[10:]
     matched = [np.min(np.abs(commanded - row).max(axis=1)) < 1e-6 for row in checked]
-    assert np.mean(matched) >= 0.9, np.mean(matched)
+    unmatched = [i for i, ok in enumerate(matched) if not ok]
+    assert np.mean(matched) >= 0.9, (
+        f'{np.mean(matched):.3f} of {len(checked)} applied rows match one of '
+        f'{len(probe.commands)} commands; unmatched rows {unmatched[:5]} ... {unmatched[-5:]}; '
+        f'applied stamps {_stamp_s(probe.applied[0]):.2f}-{_stamp_s(probe.applied[-1]):.2f} s, '
+        f'commands {_stamp_s(probe.commands[0]):.2f}-{_stamp_s(probe.commands[-1]):.2f} s')
 
 
 def test_real_time_factor_publishes_clock(tmp_path, ros_domain, rclpy_init):
