@@ -141,3 +141,18 @@ def test_version_5_imitates_moments_on_level_and_gentle_slopes_only():
         weights = env.reward_weights
         assert weights['moment'] == 0.25 and weights['effort'] == 0.0
         assert reward == pytest.approx(sum(weights[k] * v for k, v in terms.items()))
+
+
+def test_version_6_moment_term_is_version_3s_to_the_fourth_power():
+    # same state, same torques: exp(-4 e) = exp(-e) ** 4; on +10 deg no moment target
+    terms = {}
+    for version in (3, 6):
+        env = ExoWalkEnv(reward_version=version)
+        env.reset(seed=0, options={'speed_mps': 1.2, 'slope_deg': 0.0, 'phase': 0.0})
+        terms[version] = env.step(np.zeros(6))[4]['reward_terms']
+    assert terms[3]['moment'] < 1.0
+    assert terms[6]['moment'] == pytest.approx(terms[3]['moment'] ** 4, rel=1e-9)
+    assert terms[6]['pose'] == pytest.approx(terms[3]['pose'], rel=1e-9)
+    env = ExoWalkEnv(reward_version=6)
+    env.reset(seed=0, options={'speed_mps': 1.2, 'slope_deg': 10.0, 'phase': 0.0})
+    assert env.step(np.zeros(6))[4]['reward_terms']['moment'] == 1.0

@@ -185,3 +185,41 @@ def test_average_policy_cli_records_its_sources_and_keeps_the_input_range(tmp_pa
     assert main(['average-policy', '--out', str(tmp_path / 'bad'), folders[0],
                  str(tmp_path / 'other')]) == 2  # trained with different speed-input ranges
     assert not (tmp_path / 'bad').exists()
+
+
+def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import torch
+    from stable_baselines3 import PPO
+    src = tmp_path / 'src'
+    assert main(['train-hcn', '--smoke', '--out', str(src)]) == 0
+    assert main(['train-hcn', '--smoke', '--resume', '--out', str(src)]) == 0
+    zips = sorted((src / 'checkpoints').glob('ppo_*.zip'), key=lambda p: int(p.stem[4:]))
+    assert len(zips) == 2
+    script = Path(__file__).resolve().parents[2] / 'scripts' / 'ppo_average.py'
+    out = tmp_path / 'soup'
+    done = subprocess.run([sys.executable, str(script), '--run', str(src), '--from-steps', '0',
+                           '--out', str(out)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    state = json.loads((out / 'train_state.json').read_text())
+    soup = PPO.load(state['last_checkpoint'], device='cpu').policy.state_dict()
+    parts = [PPO.load(z, device='cpu').policy.state_dict() for z in zips]
+    for key, value in soup.items():
+        assert torch.allclose(value, (parts[0][key] + parts[1][key]) / 2, atol=1e-6), key
+    key = 'mlp_extractor.policy_net.0.weight'
+    assert not torch.allclose(parts[0][key], parts[1][key])  # a mean of two different ones
+    vn = [json.loads((z.parent / f'vecnorm_{z.stem[4:]}.json').read_text()) for z in zips]
+    soup_vn = json.loads(Path(state['last_vecnorm']).read_text())
+    assert np.allclose(soup_vn['obs_mean'], np.mean([v['obs_mean'] for v in vn], axis=0))
+    assert json.loads((out / 'averaged_from.json').read_text())['steps'] == [
+        int(z.stem[4:]) for z in zips]
+    # the soup resumes like any run
+    assert main(['train-hcn', '--smoke', '--resume', '--out', str(out)]) == 0
+    assert json.loads((out / 'train_state.json').read_text())['steps'] >= state['steps']
+    # a missing checkpoint is a clear error
+    bad = subprocess.run([sys.executable, str(script), '--run', str(src), '--steps', '7',
+                          '--out', str(tmp_path / 'bad')], capture_output=True, text=True)
+    assert bad.returncode == 2 and 'missing' in bad.stderr

@@ -30,7 +30,7 @@ def _add_train(sub) -> None:
     p.add_argument('--learning-rate', type=float, default=3e-4,
                    help='Adam step size (also applied to a resumed run)')
     p.add_argument('--reward-version', type=int, default=None,
-                   help='reward of env.REWARD_VERSIONS (default: the newest)')
+                   help='reward of env.REWARD_VERSIONS (default: env.REWARD_VERSION, 3)')
     p.add_argument('--speed-regulation', action='store_true',
                    help='train with the outer speed loop (speed_regulator.py) in the '
                         'environment: the policy\'s speed input follows the measured speed')

@@ -43,7 +43,9 @@ Reward history of the shipped policy (``REWARD_VERSIONS``): version 1 (to 4.3 M 
 0.10); version 3 (from 6.36 M) is the one above; version 4 has version 3's speed and posture
 terms with version 2's weights (pose 0.35, moment 0.10); version 5 has version 3's terms with
 moment imitation 0.25, pose 0.25 and no effort term, and on slopes steeper than 5 deg the moment
-term is held at 1 (the Schwartz moments are level-ground moments, no target there).
+term is held at 1 (the Schwartz moments are level-ground moments, no target there); version 6
+has version 3's weights, version 5's slope rule and the moment term ``exp(-4 * sum ...)`` (4x
+sharper: at a typical 0.3 N*m/kg error per joint version 3's term is still 0.70).
 ``ExoWalkEnv(reward_version=...)`` selects one.
 
 Speed loop (``speed_regulator``, off by default): the outer PI loop of
@@ -106,9 +108,15 @@ REWARD_VERSIONS = {
     # imitation on slopes steeper than MOMENT_IMITATION_MAX_SLOPE_DEG (Schwartz is level ground)
     5: {'pose': 0.25, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
         'grf': 0.05, 'effort': 0.0, 'moment': 0.25},
+    # version 3's weights, a 4x sharper moment imitation exponent (MOMENT_SHARPNESS) and, as
+    # in version 5, no moment target on slopes steeper than MOMENT_IMITATION_MAX_SLOPE_DEG
+    6: {'pose': 0.30, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
+        'grf': 0.05, 'effort': 0.05, 'moment': 0.15},
 }
-#: Version 5 imitates the (level-ground) reference moments only up to this |slope|, deg.
+#: Versions >= 5 imitate the (level-ground) reference moments only up to this |slope|, deg.
 MOMENT_IMITATION_MAX_SLOPE_DEG = 5.0
+#: Exponent scale k of the moment term ``exp(-k * sum err^2)`` (err in N*m/kg) per version.
+MOMENT_SHARPNESS = {6: 4.0}
 REWARD_VERSION = 3
 SLOW_BAND_MPS = 0.3
 UPHILL_LEAN = 0.5  # trunk pitch reference per rad of incline (version 3)
@@ -361,7 +369,7 @@ class ExoWalkEnv(gym.Env):
             'contact': float(np.mean(stance == loaded)),
             'grf': (math.exp(-4.0 * max(0.0, grf_bw - 1.3) ** 2) if loaded.any() else 0.0),
             'effort': math.exp(-0.05 * float(np.sum((step.bio_nm / mass) ** 2))),
-            'moment': math.exp(-1.0 * float(np.sum(
+            'moment': math.exp(-MOMENT_SHARPNESS.get(self.reward_version, 1.0) * float(np.sum(
                 (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2))),
         }
         if self.reward_version >= 5 and abs(self.slope_deg) > MOMENT_IMITATION_MAX_SLOPE_DEG:
