@@ -13,8 +13,10 @@ whole PPO checkpoints (actor, critic and log std) of one run, so that ``exo-sim 
   from the source run), and ``averaged_from.json`` listing the sources.
 
 Usage: ``python3 scripts/ppo_average.py --run runs/hcn10 --steps 11220460 13862380 ...
---out runs/hcn14`` (all checkpoints of the source run between two step counts with
-``--from-steps A --to-steps B``). Exit code 2 on a missing checkpoint.
+--out runs/hcn14``; all checkpoints between two step counts with ``--from-steps A --to-steps
+B``, also over several runs of one start (``--run runs/hcn14 runs/hcn15 --from-steps ...``:
+the last run's newest checkpoint gives the optimizer state, the first run the train state).
+Exit code 2 on a missing checkpoint.
 """
 
 from __future__ import annotations
@@ -48,50 +50,54 @@ def average_vecnorm(states: list[dict]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Write the averaged run folder; 0 on success, 2 on bad input."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--run', required=True, type=Path, help='source run folder')
-    ap.add_argument('--steps', type=int, nargs='*', default=[], help='checkpoint step counts')
+    ap.add_argument('--run', required=True, type=Path, nargs='+', help='source run folder(s)')
+    ap.add_argument('--steps', type=int, nargs='*', default=[],
+                    help='checkpoint step counts (one source run only)')
     ap.add_argument('--from-steps', type=int, help='all checkpoints from this step count ...')
     ap.add_argument('--to-steps', type=int, help='... up to this one (inclusive)')
     ap.add_argument('--out', required=True, type=Path, help='new run folder')
     args = ap.parse_args(argv)
-    steps = list(args.steps)
+    if args.steps and len(args.run) > 1:
+        print('ppo_average: --steps needs a single --run', file=sys.stderr)
+        return 2
+    sources: list[tuple[Path, int]] = [(args.run[0], n) for n in args.steps]
     if args.from_steps is not None or args.to_steps is not None:
         lo = args.from_steps or 0
         hi = args.to_steps if args.to_steps is not None else 2 ** 62
-        steps += [n for n in checkpoint_steps(args.run) if lo <= n <= hi]
-    steps = sorted(set(steps))
-    ckpt = args.run / 'checkpoints'
-    missing = [n for n in steps if not (ckpt / f'ppo_{n}.zip').is_file()
-               or not (ckpt / f'vecnorm_{n}.json').is_file()]
-    if not steps or missing:
-        print(f'ppo_average: no checkpoints given, or missing in {ckpt}: {missing}',
-              file=sys.stderr)
+        for run in args.run:
+            sources += [(run, n) for n in checkpoint_steps(run) if lo <= n <= hi]
+    sources = sorted(set(sources), key=lambda s: (args.run.index(s[0]), s[1]))
+    missing = [f'{run}/checkpoints/ppo_{n}' for run, n in sources
+               if not (run / 'checkpoints' / f'ppo_{n}.zip').is_file()
+               or not (run / 'checkpoints' / f'vecnorm_{n}.json').is_file()]
+    if not sources or missing:
+        print(f'ppo_average: no checkpoints given, or missing: {missing}', file=sys.stderr)
         return 2
     import torch
     from stable_baselines3 import PPO
 
-    models = [PPO.load(ckpt / f'ppo_{n}.zip', device='cpu') for n in steps]
+    models = [PPO.load(run / 'checkpoints' / f'ppo_{n}.zip', device='cpu') for run, n in sources]
     dicts = [m.policy.state_dict() for m in models]
     mean = {k: torch.stack([d[k].double() for d in dicts]).mean(0).to(dicts[-1][k].dtype)
             for k in dicts[-1]}
     base = models[-1]
     base.policy.load_state_dict(mean)
-    vecnorm = average_vecnorm([json.loads((ckpt / f'vecnorm_{n}.json').read_text())
-                               for n in steps])
+    vecnorm = average_vecnorm([json.loads((run / 'checkpoints' / f'vecnorm_{n}.json')
+                                          .read_text()) for run, n in sources])
     out_ckpt = args.out / 'checkpoints'
     out_ckpt.mkdir(parents=True, exist_ok=True)
-    last = steps[-1]
+    last = sources[-1][1]
     zip_path = out_ckpt / f'ppo_{last}.zip'
     vn_path = out_ckpt / f'vecnorm_{last}.json'
     base.save(zip_path)
     vn_path.write_text(json.dumps(vecnorm))
-    src_state = json.loads((args.run / 'train_state.json').read_text())
+    src_state = json.loads((args.run[0] / 'train_state.json').read_text())
     state = dict(src_state, last_checkpoint=str(zip_path), last_vecnorm=str(vn_path),
                  steps=int(base.num_timesteps))
     (args.out / 'train_state.json').write_text(json.dumps(state, indent=2))
     (args.out / 'averaged_from.json').write_text(json.dumps(
-        {'run': str(args.run), 'steps': steps}, indent=2))
-    print(f'ppo_average: mean of {len(steps)} checkpoints {steps} -> {zip_path}')
+        {'checkpoints': [{'run': str(run), 'steps': n} for run, n in sources]}, indent=2))
+    print(f'ppo_average: mean of {len(sources)} checkpoints -> {zip_path}')
     return 0
 
 

@@ -214,8 +214,8 @@ def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
     vn = [json.loads((z.parent / f'vecnorm_{z.stem[4:]}.json').read_text()) for z in zips]
     soup_vn = json.loads(Path(state['last_vecnorm']).read_text())
     assert np.allclose(soup_vn['obs_mean'], np.mean([v['obs_mean'] for v in vn], axis=0))
-    assert json.loads((out / 'averaged_from.json').read_text())['steps'] == [
-        int(z.stem[4:]) for z in zips]
+    assert [c['steps'] for c in json.loads((out / 'averaged_from.json').read_text())[
+        'checkpoints']] == [int(z.stem[4:]) for z in zips]
     # the soup resumes like any run
     assert main(['train-hcn', '--smoke', '--resume', '--out', str(out)]) == 0
     assert json.loads((out / 'train_state.json').read_text())['steps'] >= state['steps']
