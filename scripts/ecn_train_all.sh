@@ -1,13 +1,17 @@
 #!/bin/bash
-# Train the five ECNs one after another (one process at a time, nice 5) with the committed human
-# policy and the four of models/human_policy_pool (gait-style randomization), then produce every
-# result of docs/ecn_training.md and store them in the model cards.
+# Train the five ECNs one after another (one process at a time, nice 5) with the ECN training
+# human policy (ECN_POLICY, default the session-4 policy models/human_policy_pool/
+# hcn10_avg_13862380: ECNs trained with the session-5 models/human_policy transferred worse to
+# the sample bags, docs/ecn_training.md "Human policy") and the four of models/human_policy_pool
+# (gait-style randomization), then produce every result of docs/ecn_training.md and store them
+# in the model cards.
 # Logs: runs/ecn/<terrain>/train.log, runs/ecn/*.log (gitignored). ~7 min training + ~6 min.
 # JOBS=2 scripts/ecn_train_all.sh trains two terrains at a time (each is single-threaded and
 # seeded, so the models are the same as with JOBS=1).
 cd "$(dirname "$0")/.." && . ./env.sh   # before set -u: colcon's setup reads unset variables
 set -u
 mkdir -p runs/ecn
+ECN_POLICY="${ECN_POLICY:-models/human_policy_pool/hcn10_avg_13862380}"
 # gait-style randomization: episodes cycle through models/human_policy and the pool
 EXTRA=""
 for p in hcn_6358864 hcn_7073616 hcn_8486736 hcn4_7483216; do
@@ -18,16 +22,16 @@ train_one() {
   local t=$1
   mkdir -p runs/ecn/$t
   local start=$(date +%s)
-  nice -n 5 python3 -m exo_sim.cli train-ecn --terrain $t --out models/ecn_$t --log runs/ecn/$t \
-    $EXTRA > runs/ecn/$t/train.log 2>&1
+  nice -n 5 python3 -m exo_sim.cli train-ecn --terrain $t --policy "$ECN_POLICY" \
+    --out models/ecn_$t --log runs/ecn/$t $EXTRA > runs/ecn/$t/train.log 2>&1
   echo "$t rc=$? wall $(( $(date +%s) - start )) s" >> runs/ecn/train_all.log
 }
 export -f train_one
-export EXTRA
+export EXTRA ECN_POLICY
 printf '%s\n' level incline_5 decline_5 incline_10 decline_10 \
   | xargs -P "${JOBS:-1}" -I{} bash -c 'train_one {}'
 rm -rf out/ecn_sim out/ecn_eval out/ecn_delay out/ecn_delay_sim
-nice -n 5 python3 scripts/ecn_sim_table.py --out out/ecn_sim --write-cards > runs/ecn/sim_table.log 2>&1
+nice -n 5 python3 scripts/ecn_sim_table.py --policy "$ECN_POLICY" --out out/ecn_sim --write-cards > runs/ecn/sim_table.log 2>&1
 nice -n 5 exo-eval evaluate --bags data/samples --models models --out out/ecn_eval --quiet \
   > runs/ecn/eval.log 2>&1
 nice -n 5 python3 scripts/ecn_delay_input.py --model models/ecn_level \
