@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.." && . ./env.sh   # before set -u: colcon's setup reads un
 set -u
 mkdir -p runs/ecn
 ECN_POLICY="${ECN_POLICY:-models/human_policy_pool/hcn10_avg_13862380}"
-# gait-style randomization: episodes cycle through models/human_policy and the pool
+# gait-style randomization: episodes cycle through ECN_POLICY and the pool
 EXTRA=""
 for p in hcn_6358864 hcn_7073616 hcn_8486736 hcn4_7483216; do
   EXTRA="$EXTRA --extra-policy models/human_policy_pool/$p"
