@@ -116,9 +116,10 @@ def spin_replay(bag, listener, until, timeout_s=20.0, **params):
     return replay
 
 
-def test_rate_sets_wall_duration(rclpy_init, trial_bag):
-    """At 4x the arrivals span the bag duration / 4 (statistically: median period, span)."""
-    trial, bag = trial_bag
+def test_rate_sets_wall_duration(tmp_path, rclpy_init):
+    """At 4x the arrivals span the bag duration / 4 (statistically: whole and inner spans)."""
+    trial = synthetic_trial(duration_s=3.0, seed=3)
+    bag = write_trial(trial, tmp_path / 'trial_3s')
     n = len(trial.time_s)
     listener = Node('timing')
     arrivals: list[float] = []
@@ -126,10 +127,16 @@ def test_rate_sets_wall_duration(rclpy_init, trial_bag):
                                  lambda m: arrivals.append(time.monotonic()),
                                  sensor_subscription_qos())
     spin_replay(bag, listener, lambda: len(arrivals) == n, rate=4.0)
-    span_s = arrivals[-1] - arrivals[0]
+    t = np.array(arrivals)
+    schedule_s = (n - 1) / 100.0 / 4.0
     # never faster than the schedule; slower only by scheduling stalls (which become lag)
-    assert 0.9 * (n - 1) / 100.0 / 4.0 < span_s < 2.0 * (n - 1) / 100.0 / 4.0
-    assert np.median(np.diff(arrivals)) == pytest.approx(0.01 / 4.0, abs=0.002)
+    assert 0.9 * schedule_s < t[-1] - t[0] < 2.0 * schedule_s
+    # paced, not bunched: each quarter of the samples arrives over about a quarter of the
+    # schedule. Spans of many samples, not the median period: on a loaded machine the test
+    # process takes messages in bursts (median period 0.36 ms measured under 4 busy loops)
+    quarters = np.diff(t[np.linspace(0, n - 1, 5).astype(int)])
+    assert np.all(quarters > 0.5 * schedule_s / 4) and np.all(quarters < 2.0 * schedule_s / 4), (
+        quarters, schedule_s)
 
 
 def test_start_offset_and_loop(rclpy_init, trial_bag):
