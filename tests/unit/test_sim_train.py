@@ -223,3 +223,16 @@ def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
     bad = subprocess.run([sys.executable, str(script), '--run', str(src), '--steps', '7',
                           '--out', str(tmp_path / 'bad')], capture_output=True, text=True)
     assert bad.returncode == 2 and 'missing' in bad.stderr
+
+
+def test_corner_envs_draw_the_hard_corner_beyond_the_curriculum_only():
+    from exo_sim.core.errors import ConfigError
+    from exo_sim.core.train import CORNER_RANGES, ranges_per_env
+    cfg = TrainConfig(out_dir='x', n_envs=4, corner_envs=1)
+    assert ranges_per_env(0.5, cfg) == [stage_for(0.5)[1]] * 4      # curriculum: no corner
+    late = ranges_per_env(2.0, cfg)
+    assert late[:3] == [ranges_for(2.0, cfg)] * 3 and late[3] == CORNER_RANGES
+    assert CORNER_RANGES.size[1] <= 0.3 and min(CORNER_RANGES.slopes_deg) > 0
+    assert ranges_per_env(2.0, TrainConfig(out_dir='x')) == [ranges_for(2.0, cfg)] * 4
+    with pytest.raises(ConfigError, match='corner_envs'):
+        TrainConfig(out_dir='x', n_envs=4, corner_envs=4)

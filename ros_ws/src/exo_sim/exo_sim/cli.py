@@ -42,6 +42,9 @@ def _add_train(sub) -> None:
                    help='comma-separated slopes (deg) drawn beyond the curriculum; repeat one '
                         'to draw it more often (default -10,-10,-5,0,5,10,10; write '
                         '--late-slopes=-10,...)')
+    p.add_argument('--corner-envs', type=int, default=0,
+                   help='environments that draw small bodies, 1.7-2.0 m/s, +5/+10 deg '
+                        'beyond the curriculum (train.CORNER_RANGES; default 0)')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     p.set_defaults(func=_run_train)
@@ -64,17 +67,23 @@ def _run_train(args) -> int:
     regulation = {'speed_regulation': args.speed_regulation,
                   'speed_input_range_mps': tuple(args.speed_input_range),
                   'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
-                                      if args.late_slopes else None)}
-    if args.smoke:
-        cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2, n_steps=128,
-                          batch_size=128, n_epochs=2, checkpoint_s=1e9, resume=args.resume,
-                          reward_version=version, learning_rate=args.learning_rate,
-                          **regulation)
-    else:
-        cfg = TrainConfig(out_dir=out, total_steps=args.steps, seed=args.seed,
-                          n_envs=args.n_envs, checkpoint_s=args.checkpoint_s,
-                          resume=args.resume, reward_version=version,
-                          learning_rate=args.learning_rate, **regulation)
+                                      if args.late_slopes else None),
+                  'corner_envs': args.corner_envs}
+    from exo_sim.core.errors import ConfigError
+    try:
+        if args.smoke:
+            cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2,
+                              n_steps=128, batch_size=128, n_epochs=2, checkpoint_s=1e9,
+                              resume=args.resume, reward_version=version,
+                              learning_rate=args.learning_rate, **regulation)
+        else:
+            cfg = TrainConfig(out_dir=out, total_steps=args.steps, seed=args.seed,
+                              n_envs=args.n_envs, checkpoint_s=args.checkpoint_s,
+                              resume=args.resume, reward_version=version,
+                              learning_rate=args.learning_rate, **regulation)
+    except ConfigError as exc:
+        print(f'train-hcn: {exc}', file=sys.stderr)
+        return 2
     try:
         train(cfg)
     except KeyboardInterrupt:

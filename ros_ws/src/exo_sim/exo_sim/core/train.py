@@ -20,7 +20,10 @@ stage 2 (p < 1): the full task (0.65-2.0 m/s, five slopes, full body range); sta
 twice as often; stage 4 (p >= 1.59, i.e. from 6.36 M steps of a 4 M curriculum, where the
 shipped run switched to reward version 3): as stage 3, and a third of the episodes command a
 speed from the slowest 0.3 m/s of the range (0.65-0.95 m/s), which the policy tracked worst.
-``late_slopes_deg`` (``--late-slopes``) replaces the slope list of stages 3 and 4.
+``late_slopes_deg`` (``--late-slopes``) replaces the slope list of stages 3 and 4;
+``corner_envs`` (``--corner-envs N``) makes the last N environments draw from
+:data:`CORNER_RANGES` (small bodies, 1.7-2.0 m/s, +5 / +10 deg: the walk table's hardest
+corner, ~0.1 % of the full task's episodes) from stage 3 on.
 With ``speed_regulation`` (``--speed-regulation``) every environment runs the outer speed loop
 of walks (speed_regulator.py), the speed input bounded to ``speed_input_range_mps``
 (``--speed-input-range``, default 0.45-2.15 m/s), which the exported card records.
@@ -44,6 +47,7 @@ import time
 import numpy as np
 
 from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, REWARD_VERSION, TaskRanges
+from exo_sim.core.errors import ConfigError
 from exo_sim.core.policy import save_policy, WalkPolicy
 from exo_sim.core.speed_regulator import SpeedRegulatorConfig
 
@@ -92,6 +96,13 @@ class TrainConfig:
     #: slopes drawn beyond the curriculum (stages 3 and 4; repeat one to draw it more often),
     #: None = the stages' own (-10, -10, -5, 0, 5, 10, 10)
     late_slopes_deg: tuple[float, ...] | None = None
+    #: environments (the last ones) that draw from CORNER_RANGES beyond the curriculum
+    corner_envs: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.corner_envs < self.n_envs:
+            raise ConfigError(f'corner_envs must be in [0, n_envs - 1] = [0, {self.n_envs - 1}]'
+                              f', got {self.corner_envs}')
 
     def regulator_config(self) -> SpeedRegulatorConfig | None:
         """Return the environment's speed regulator settings (None without regulation)."""
@@ -107,6 +118,18 @@ def stage_for(p: float) -> tuple[int, TaskRanges]:
         if p < end:
             return i, ranges
     return len(STAGES) - 1, STAGES[-1][1]
+
+
+#: The hard corner of the walk table: small bodies (size fraction 0-0.3: 53.6-66.6 kg,
+#: 1.55-1.67 m) fast (1.7-2.0 m/s) uphill (+5, +10, +10 deg).
+CORNER_RANGES = TaskRanges(speed_mps=(1.7, 2.0), slopes_deg=(5.0, 10.0, 10.0), size=(0.0, 0.3))
+
+
+def ranges_per_env(p: float, cfg: TrainConfig) -> list[TaskRanges]:
+    """Task ranges of each environment at training fraction p (see ``corner_envs``)."""
+    base = ranges_for(p, cfg)
+    corner = cfg.corner_envs if stage_for(p)[0] >= 3 else 0
+    return [base] * (cfg.n_envs - corner) + [CORNER_RANGES] * corner
 
 
 def ranges_for(p: float, cfg: TrainConfig) -> TaskRanges:
@@ -259,7 +282,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
 
         def _on_rollout_start(self) -> None:
             p = self.num_timesteps / curriculum_steps
-            self.training_env.env_method('set_ranges', ranges_for(p, cfg))
+            for i, ranges in enumerate(ranges_per_env(p, cfg)):
+                self.training_env.env_method('set_ranges', ranges, indices=[i])
             self.training_env.env_method('set_assist_scale', assist_for(p, cfg))
 
         def _on_step(self) -> bool:
