@@ -1,7 +1,7 @@
 #!/bin/bash
 # Train the five ECNs one after another (one process at a time, nice 5) with the ECN training
 # human policy (ECN_POLICY, default the session-4 policy models/human_policy_pool/
-# hcn10_avg_13862380: ECNs trained with the session-5 models/human_policy transferred worse to
+# hcn10_avg_13862380: ECNs trained with the 19.0 M policy (hcn15_avg_19001984) transferred worse to
 # the sample bags, docs/ecn_training.md "Human policy") and the four of models/human_policy_pool
 # (gait-style randomization), then produce every result of docs/ecn_training.md and store them
 # in the model cards.
