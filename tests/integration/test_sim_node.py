@@ -18,6 +18,7 @@ from sensor_msgs.msg import JointState
 
 from exo_controller.core.model_io import save_model
 from exo_controller.core.network import make_network
+from helpers.messages import stamp_ns_of
 from helpers.ros_env import NodeProcess, ros_env, wait_for_publishers, wait_until
 
 HIP_KNEE = ['hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_r']
@@ -83,13 +84,10 @@ class Probe:
         self.recording = False
         if not self.applied:
             return
-        last_s = _stamp_s(self.applied[-1])
-        wait_until(lambda: self.commands and _stamp_s(self.commands[-1]) >= last_s, timeout_s,
-                   spin=lambda: self.spin(0.05), what='commands up to the last applied row')
-
-
-def _stamp_s(msg: JointState) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        last_ns = stamp_ns_of(self.applied[-1])
+        wait_until(lambda: self.commands and stamp_ns_of(self.commands[-1]) >= last_ns,
+                   timeout_s, spin=lambda: self.spin(0.05),
+                   what='commands up to the last applied row')
 
 
 @pytest.fixture
@@ -131,7 +129,7 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     msg = probe.joints[-1]
     assert msg.name[:4] == HIP_KNEE
     assert len(msg.position) == len(msg.name) == len(msg.velocity)
-    stamps = np.array([_stamp_s(m) for m in probe.joints])
+    stamps = 1e-9 * np.array([stamp_ns_of(m) for m in probe.joints])
     steps = np.diff(stamps)
     assert np.all(steps > 0)
     assert np.median(steps) == pytest.approx(0.01, abs=1e-6)  # 100 Hz of simulated time
@@ -158,8 +156,10 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     assert np.mean(matched) >= 0.9, (
         f'{np.mean(matched):.3f} of {len(checked)} applied rows match one of '
         f'{len(probe.commands)} commands; unmatched rows {unmatched[:5]} ... {unmatched[-5:]}; '
-        f'applied stamps {_stamp_s(probe.applied[0]):.2f}-{_stamp_s(probe.applied[-1]):.2f} s, '
-        f'commands {_stamp_s(probe.commands[0]):.2f}-{_stamp_s(probe.commands[-1]):.2f} s')
+        f'applied stamps {stamp_ns_of(probe.applied[0]) / 1e9:.2f}-'
+        f'{stamp_ns_of(probe.applied[-1]) / 1e9:.2f} s, commands '
+        f'{stamp_ns_of(probe.commands[0]) / 1e9:.2f}-'
+        f'{stamp_ns_of(probe.commands[-1]) / 1e9:.2f} s')
 
 
 def test_real_time_factor_publishes_clock(tmp_path, ros_domain, rclpy_init):
