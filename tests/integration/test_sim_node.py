@@ -110,8 +110,10 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
         wait_until(lambda: len(probe.applied) > 0 and any(
             abs(v) > 0 for m in probe.applied for v in m.effort), 60, spin=probe.spin,
             what='a nonzero applied exo torque')
+        wait_until(lambda: len(probe.commands) > 0, 60, spin=probe.spin,
+                   what='a torque command at the probe')
         probe.clear()
-        probe.spin(4.0)
+        probe.spin(5.0)
         probe.drain_commands(timeout_s=20.0)
         assert sim.returncode is None, sim.output()
         assert ecn.returncode is None, ecn.output()
@@ -143,23 +145,32 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     # of both topics queued before probe.clear() arrive after it, and an applied row of the
     # window may carry a command from just before it (measured: with a cleared command list
     # the first ~50 applied rows of a lagging run matched no command, 0.06-0.27 N*m off).
+    # Only applied rows stamped after the probe's first command (plus the actuation delay) are
+    # checked: the probe sees ecn_node's publisher before that publisher has matched the probe,
+    # and a reliable, volatile writer sends nothing to a reader it has not matched yet (CI, a
+    # loaded machine: the first command reached the probe 1.8 s after the simulator's first).
     assert len(probe.commands) > 100
     commanded = np.array([[dict(zip(m.name, m.effort))[j] for j in HIP_KNEE]
                           for m in probe.commands])
     applied = np.array([m.effort for m in probe.applied])
-    nonzero = applied[np.abs(applied).max(axis=1) > 0]
-    assert len(nonzero) > 0.5 * len(applied)
-    # the 90 % leaves room for rows at the window's edges
-    checked = nonzero[10:]
+    applied_ns = np.array([stamp_ns_of(m) for m in probe.applied])
+    nonzero = np.abs(applied).max(axis=1) > 0
+    assert nonzero.sum() > 0.5 * len(applied)
+    first_command_ns = stamp_ns_of(probe.commands[0])
+    checkable = nonzero & (applied_ns >= first_command_ns + int(0.03e9))
+    # the 10 skipped rows and the 90 % leave room for rows at the window's edges
+    checked = applied[checkable][10:]
+    assert len(checked) >= 200, (
+        f'{len(checked)} applied rows after the first command '
+        f'({first_command_ns / 1e9:.2f} s); applied stamps {applied_ns[0] / 1e9:.2f}-'
+        f'{applied_ns[-1] / 1e9:.2f} s')
     matched = [np.min(np.abs(commanded - row).max(axis=1)) < 1e-6 for row in checked]
     unmatched = [i for i, ok in enumerate(matched) if not ok]
     assert np.mean(matched) >= 0.9, (
         f'{np.mean(matched):.3f} of {len(checked)} applied rows match one of '
         f'{len(probe.commands)} commands; unmatched rows {unmatched[:5]} ... {unmatched[-5:]}; '
-        f'applied stamps {stamp_ns_of(probe.applied[0]) / 1e9:.2f}-'
-        f'{stamp_ns_of(probe.applied[-1]) / 1e9:.2f} s, commands '
-        f'{stamp_ns_of(probe.commands[0]) / 1e9:.2f}-'
-        f'{stamp_ns_of(probe.commands[-1]) / 1e9:.2f} s')
+        f'applied stamps {applied_ns[0] / 1e9:.2f}-{applied_ns[-1] / 1e9:.2f} s, commands '
+        f'{first_command_ns / 1e9:.2f}-{stamp_ns_of(probe.commands[-1]) / 1e9:.2f} s')
 
 
 def test_real_time_factor_publishes_clock(tmp_path, ros_domain, rclpy_init):
