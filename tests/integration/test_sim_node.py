@@ -2,7 +2,8 @@
 
 Checks the contract rate of joint_states (mean >= 100 Hz within a small statistical margin),
 that ecn_node's torque commands reach the simulator and are applied (the simulator's applied
-exo torque equals commanded torques, after the actuation delay), and the moment stream.
+exo torque equals commanded torques, after the actuation delay), the moment stream, and that a
+bad setting stops sim_node at start with exit code 2 and a message.
 """
 
 from __future__ import annotations
@@ -171,6 +172,22 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
         f'{len(probe.commands)} commands; unmatched rows {unmatched[:5]} ... {unmatched[-5:]}; '
         f'applied stamps {applied_ns[0] / 1e9:.2f}-{applied_ns[-1] / 1e9:.2f} s, commands '
         f'{first_command_ns / 1e9:.2f}-{stamp_ns_of(probe.commands[-1]) / 1e9:.2f} s')
+
+
+@pytest.mark.parametrize('params, words', [
+    ({'policy': '/no/such/policy'}, ['/no/such/policy']),
+    ({'publish_clock': 'maybe'}, ['publish_clock', 'maybe']),
+])
+def test_bad_setting_exits_2_and_says_why(tmp_path, ros_domain, params, words):
+    sim = NodeProcess('exo_sim', 'sim_node', env=ros_env(ros_domain),
+                      log_path=tmp_path / 'sim_node.log', params=params)
+    code = sim.wait(60)
+    out = sim.output()
+    assert code == 2, out
+    assert 'sim_node: cannot start' in out, out
+    for word in words:
+        assert word in out, out
+    assert 'Traceback' not in out
 
 
 def test_real_time_factor_publishes_clock(tmp_path, ros_domain, rclpy_init):

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -23,12 +21,12 @@ import torch
 
 from exo_controller.core.controller import (ControllerConfig, EcnController, JointSample,
                                             Status, TorqueCommand)
-from exo_controller.core.discovery import apply_localhost_discovery_default
 from exo_controller.core.errors import ExoControllerError
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.joint_map import JointMapper
 from exo_controller.core.model_io import load_model
 from exo_controller.core.node_config import EcnNodeConfig
+from exo_controller.ros.node_main import run_node
 
 #: name -> (default, description). One place for every parameter (README table source).
 PARAMETERS: dict[str, tuple[object, str]] = {
@@ -174,28 +172,7 @@ class EcnNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run ecn_node; exit code 2 when the model or a parameter is bad."""
     torch.set_num_threads(1)
-    apply_localhost_discovery_default()
-    rclpy.init(args=args)
-    try:
-        node = EcnNode()
-    except (ExoControllerError, ValueError) as exc:
-        print(f'ecn_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # a callback that was running when SIGINT shut the context down can fail on its
-        # invalidated handles; that is the shutdown, not an error (seen once in ~30 runs of
-        # tests/integration/test_sim_node.py). While the context is up, errors propagate.
-        if rclpy.ok():
-            raise
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('ecn_node', EcnNode, (ExoControllerError, ValueError), args)
 
 
 if __name__ == '__main__':

@@ -24,6 +24,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import String
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
+from exo_controller.ros.node_main import ends_at_shutdown
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.node_config import RecorderConfig
 from exo_eval.core.recording import BagRecorder, RecordingError
@@ -136,14 +137,8 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     summary = ''
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGINT/SIGTERM shut the context down while the loop was waiting or a callback ran:
-        # the wait set or a handle is then invalid; that is the shutdown, not an error
-        if rclpy.ok():
-            raise
+        with ends_at_shutdown():
+            executor.spin()
     finally:
         summary = node.close()
         executor.shutdown()

@@ -24,7 +24,7 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -32,6 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
+from exo_controller.ros.node_main import ends_at_shutdown
 from exo_controller.core.features import JOINT_NAMES
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial, stamps_ns
 from exo_eval.core.errors import ExoEvalError
@@ -204,17 +205,11 @@ def main(args: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while rclpy.ok() and not (node.done and node.exit_at_end):
-            executor.spin_once(timeout_sec=0.1)
-        if node.done:
-            node.wait_for_acks()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGINT/SIGTERM shut the context down while the loop was waiting or a callback ran:
-        # the wait set or a handle is then invalid; that is the shutdown, not an error
-        if rclpy.ok():
-            raise
+        with ends_at_shutdown():
+            while rclpy.ok() and not (node.done and node.exit_at_end):
+                executor.spin_once(timeout_sec=0.1)
+            if node.done:
+                node.wait_for_acks()
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -155,29 +153,8 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run sim_node; exit code 2 when a parameter or the policy is bad."""
-    from exo_controller.core.discovery import apply_localhost_discovery_default
-    apply_localhost_discovery_default()
-    rclpy.init(args=args)
-    try:
-        node = SimNode()
-    except (ExoSimError, ValueError) as exc:
-        print(f'sim_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # a callback that was running when SIGINT shut the context down can fail on its
-        # invalidated handles; that is the shutdown, not an error (seen once in ~30 runs of
-        # tests/integration/test_sim_node.py). While the context is up, errors propagate.
-        if rclpy.ok():
-            raise
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    from exo_controller.ros.node_main import run_node
+    return run_node('sim_node', SimNode, (ExoSimError, ValueError), args)
 
 
 if __name__ == '__main__':
