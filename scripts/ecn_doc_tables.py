@@ -2,9 +2,10 @@
 """Markdown training-log tables of docs/ecn_training.md from the model cards and run logs.
 
 Reads ``models/ecn_<terrain>/model_card.json`` (training block: iteration log, final loss,
-wall time) and prints (1) the per-terrain summary table and (2) the per-iteration table of one
-terrain (default level); with ``--delay-json`` (repeatable, ``scripts/ecn_delay_input.py``
-output) one delay-input table per file, and with ``--metrics`` (``exo-eval evaluate``'s
+wall time) and prints (1) the per-terrain summary table, (2) the per-iteration table of one
+terrain (default level) and (3) the per-terrain seed-ensemble / distillation table; with
+``--delay-json`` (repeatable, ``scripts/ecn_delay_input.py`` output) one delay-input table per
+file, and with ``--metrics`` (``exo-eval evaluate``'s
 metrics.json) the torque-delay table of one condition. Usage: ``python3
 scripts/ecn_doc_tables.py [--models models] [--terrain level] [--delay-json
 out/ecn_delay_sim/delay_input.json --delay-json out/ecn_delay/delay_input.json] [--metrics
@@ -39,6 +40,27 @@ def summary_table(cards: dict[str, dict]) -> str:
             f'{tr["aggregated_samples"]} | {tr["final_loss"]:.4f} | '
             f'{_fmt_list((r["bio_fraction_hip"] for r in log), "{:.2f}")} | '
             f'{_fmt_list(r["falls"] for r in log)} | {tr["wall_time_s"]:.0f} s |')
+    return '\n'.join(lines)
+
+
+def distillation_table(cards: dict[str, dict]) -> str:
+    """Per-terrain row: the seed ensemble (iterations, final loss) and its distillation."""
+    lines = ['| terrain | seeds | iterations per seed | final loss per seed | distillation '
+             'samples | student - teacher RMS (N*m) | teacher output RMS (N*m) | distillation '
+             'time |', '|---|---|---|---|---|---|---|---|']
+    for terrain, card in cards.items():
+        tr = card['training']
+        members, d = tr.get('ensemble') or [], tr.get('distillation')
+        if not d:
+            lines.append(f'| {terrain} | {tr["seed"]} | {tr["iterations"]} | '
+                         f'{tr["final_loss"]:.4f} | - | - | - | - |')
+            continue
+        lines.append(
+            f'| {terrain} | {_fmt_list(m["seed"] for m in members)} | '
+            f'{_fmt_list(m["iterations"] for m in members)} | '
+            f'{_fmt_list((m["final_loss"] for m in members), "{:.4f}")} | {d["samples"]} | '
+            f'{d["rms_error_nm"]:.2f} | {d["teacher_rms_output_nm"]:.2f} | '
+            f'{d["wall_time_s"]:.0f} s |')
     return '\n'.join(lines)
 
 
@@ -116,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     print(summary_table(cards))
     print()
     print(iteration_table(cards[args.terrain]))
+    print()
+    print(distillation_table(cards))
     for path in args.delay_json:
         print(f'\n{path}:\n')
         print(delay_input_table(json.loads(Path(path).read_text())))

@@ -5,7 +5,8 @@
 # the sample bags, docs/ecn_training.md "Human policy") and the four of models/human_policy_pool
 # (gait-style randomization), then produce every result of docs/ecn_training.md and store them
 # in the model cards.
-# Logs: runs/ecn/<terrain>/train.log, runs/ecn/*.log (gitignored). ~7 min training + ~6 min.
+# Logs: runs/ecn/<terrain>/train.log, runs/ecn/*.log (gitignored). ~13 min training with JOBS=2
+# (three seeds and a distillation per terrain) + ~6 min.
 # JOBS=2 scripts/ecn_train_all.sh trains two terrains at a time (each is single-threaded and
 # seeded, so the models are the same as with JOBS=1).
 cd "$(dirname "$0")/.." && . ./env.sh   # before set -u: colcon's setup reads unset variables

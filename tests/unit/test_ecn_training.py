@@ -201,3 +201,83 @@ def test_extra_policies_alternate_episodes_and_are_recorded(tmp_path):
     assert len(extra[0]['sha256_policy_safetensors']) == 64
     assert main(['train-ecn', '--terrain', 'level', '--out', str(tmp_path / 'bad'), '--smoke',
                  '--extra-policy', str(tmp_path / 'missing')]) == 2
+
+
+# --- distillation (exo_sim.core.ecn_distill) ----------------------------------------------
+
+
+def test_student_fit_matches_its_teacher_on_raw_and_mirrored_states():
+    from exo_controller.core.network import NumpyEcn
+    from exo_sim.core.ecn_distill import DistillConfig, fit_student
+    rng = np.random.default_rng(0)
+    teacher_net = make_network(7).double().eval()
+    teacher = NumpyEcn(teacher_net.state_dict())
+    # raw features on their real scales: angles ~0.5 rad, velocities ~3 rad/s, delay 0-0.15 s
+    x = rng.normal(size=(3000, N_FEATURES)) * np.r_[np.tile([0.5] * 4 + [3.0] * 4, 4), 0.0]
+    x[:, -1] = rng.uniform(0.0, 0.15, size=len(x))
+    cfg = DistillConfig(episodes=1, steps=1500, seed=1)
+    student, mse = fit_student(teacher, x, cfg)
+    fresh = NumpyEcn(make_network(1).double().state_dict())
+    mse_fresh = float(np.mean(np.sum((fresh(x) - teacher(x)) ** 2, axis=1)))
+    assert mse < 0.2 * mse_fresh, (mse, mse_fresh)
+    # the fit is on raw features (scaling folded in) and covers the mirrored copies
+    mirrored = mirror(x, np.zeros((len(x), 4)))[0]
+    pred = student(torch.as_tensor(mirrored)).detach().numpy()
+    assert np.mean(np.sum((pred - teacher(mirrored)) ** 2, axis=1)) < 0.2 * mse_fresh
+    assert next(student.parameters()).dtype == torch.float64
+
+
+def test_distill_config_is_validated_and_off_with_zero_episodes(tmp_path):
+    from exo_sim.core.ecn_distill import DistillConfig
+    with pytest.raises(ConfigError):
+        DistillConfig(episodes=0)
+    with pytest.raises(ConfigError):
+        TrainEcnConfig(terrain='level', out_dir=str(tmp_path), distill_episodes=-1)
+    with pytest.raises(ConfigError):  # an ensemble ships only as its distilled student
+        TrainEcnConfig(terrain='level', out_dir=str(tmp_path), distill_episodes=0)
+    assert TrainEcnConfig(terrain='level', out_dir=str(tmp_path), ensemble=1,
+                          distill_episodes=0).distill_config() is None
+    cfg = TrainEcnConfig(terrain='level', out_dir=str(tmp_path), seed=2).distill_config()
+    assert cfg.episodes == 30 and cfg.seed == 2 and cfg.data_seed == 2900
+
+
+@pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
+def test_smoke_training_ships_the_distilled_student_and_keeps_the_teachers(tmp_path):
+    from exo_sim.core.ecn_distill import MeanEcn
+    out, log = tmp_path / 'ecn_level', tmp_path / 'log'
+    assert main(['train-ecn', '--terrain', 'level', '--out', str(out), '--smoke', '--log',
+                 str(log), '--seed', '4']) == 0
+    student = load_model(out)
+    teachers = [load_model(log / 'teachers' / f'seed_{s}') for s in (4, 5, 6)]
+    tr = student.card['training']
+    assert [m['seed'] for m in tr['ensemble']] == [4, 5, 6]
+    assert (log / 'member_5' / 'iterations.jsonl').is_file()
+    block = tr['distillation']
+    assert block['teachers'] == 3 and block['teacher_seeds'] == [4, 5, 6]
+    assert block['episodes'] == 1 and block['samples'] > 100 and block['steps'] == 100
+    assert block['teacher_dirs'] == [str(log / 'teachers' / f'seed_{s}') for s in (4, 5, 6)]
+    assert 0.0 <= block['rms_error_nm'] < block['teacher_rms_output_nm']
+    # the teachers differ (seeds); the student is a new network near their mean
+    x = np.random.default_rng(0).normal(size=(50, N_FEATURES)) * 0.3
+    outs = [t.numpy_net(x) for t in teachers]
+    assert not np.allclose(outs[0], outs[1])
+    mean = MeanEcn([t.numpy_net for t in teachers])(x)
+    np.testing.assert_allclose(mean, np.mean(outs, axis=0))
+    assert not np.allclose(student.numpy_net(x), mean)
+
+
+@pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
+def test_without_distillation_the_first_trained_network_is_shipped(tmp_path):
+    log = tmp_path / 'log'
+    assert main(['train-ecn', '--terrain', 'level', '--out', str(tmp_path / 'a'), '--smoke',
+                 '--ensemble', '1', '--log', str(log)]) == 0
+    assert main(['train-ecn', '--terrain', 'level', '--out', str(tmp_path / 'plain'),
+                 '--smoke', '--ensemble', '1', '--distill-episodes', '0']) == 0
+    plain = load_model(tmp_path / 'plain')
+    assert plain.card['training']['distillation'] is None
+    teacher = load_model(log / 'teachers' / 'seed_0').network.state_dict()
+    for key, tensor in plain.network.state_dict().items():
+        assert torch.equal(tensor, teacher[key]), key
+    # an ensemble without distillation cannot ship as one network
+    assert main(['train-ecn', '--terrain', 'level', '--out', str(tmp_path / 'bad'), '--smoke',
+                 '--distill-episodes', '0']) == 2

@@ -42,8 +42,18 @@ def add_parser(sub) -> None:
     p.add_argument('--input-noise', type=float, default=0.1,
                    help='training-time Gaussian noise on the standardized kinematic inputs, in '
                    'feature standard deviations (default 0.1; 0 = none)')
+    p.add_argument('--ensemble', type=int, default=3,
+                   help='networks trained with seeds SEED, SEED+1, ...; their mean is distilled '
+                   'into the shipped one (default 3; 1 = one network)')
+    p.add_argument('--distill-episodes', type=int, default=30,
+                   help='episodes of the distillation stage: a fresh network is fitted to the '
+                   'mean of the trained ones on walks with it in the loop and shipped (default '
+                   '30; 0 = ship the trained network, needs --ensemble 1)')
+    p.add_argument('--distill-steps', type=int, default=6000,
+                   help='Adam steps of the distillation fit (default 6000)')
     p.add_argument('--smoke', action='store_true',
-                   help='CI smoke: 1 iteration, 2 episodes of 2 s, 200 Adam steps')
+                   help='CI smoke: 1 iteration, 2 episodes of 2 s, 200 Adam steps per '
+                   'network, distillation on 1 episode with 100 steps')
     p.set_defaults(func=run)
 
 
@@ -66,6 +76,9 @@ def run(args) -> int:
                                  policy=args.policy, extra_policies=tuple(args.extra_policy),
                                  iterations=1, episodes=2, episode_s=2.0,
                                  fit_steps=200, seed=args.seed, min_iterations=1,
+                                 ensemble=args.ensemble,
+                                 distill_episodes=min(args.distill_episodes, 1),
+                                 distill_steps=100,
                                  hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                                  target_lowpass_hz=args.target_lowpass_hz,
                                  input_noise=args.input_noise, command=command)
@@ -75,6 +88,9 @@ def run(args) -> int:
                                  iterations=args.iterations,
                                  episodes=args.episodes, episode_s=args.episode_s,
                                  fit_steps=args.fit_steps, seed=args.seed,
+                                 ensemble=args.ensemble,
+                                 distill_episodes=args.distill_episodes,
+                                 distill_steps=args.distill_steps,
                                  hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                                  target_lowpass_hz=args.target_lowpass_hz,
                                  input_noise=args.input_noise, command=command)
@@ -86,6 +102,8 @@ def run(args) -> int:
     print(f'train-ecn {args.terrain}: {len(result.iterations)} iterations '
           f'({"converged" if result.converged else "max iterations"}), '
           f'{last["aggregated_samples"]} samples, final loss {result.final_loss:.5f}, '
-          f'bio/total hip {last["bio_fraction_hip"]:.3f}, {result.wall_time_s:.0f} s '
-          f'-> {result.model_dir}', flush=True)
+          f'bio/total hip {last["bio_fraction_hip"]:.3f}'
+          + (f', distilled (RMS error {result.distillation["rms_error_nm"]} N*m)'
+             if result.distillation else '')
+          + f', {result.wall_time_s:.0f} s -> {result.model_dir}', flush=True)
     return 0

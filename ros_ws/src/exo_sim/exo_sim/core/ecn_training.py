@@ -17,6 +17,11 @@ Convergence: the hip biological moment as a fraction of the hip total moment (RM
 new collection; the fraction removes the effect of the speed/body mix, which differs between
 iterations) changes by less than ``tolerance`` (relative) between two iterations.
 
+Seed ensemble and distillation (unless ``distill_episodes`` = 0): the loop runs for
+``ensemble`` seeds; the mean of their networks is the teacher of a fresh network fitted to it on
+states walked with it in the loop (:mod:`exo_sim.core.ecn_distill`). The student is shipped
+(one plain EcnMlp, as without), the teachers are kept in ``log_dir/teachers``.
+
 Input scaling: the network is trained on standardized inputs ((x - mean) / sd of the first
 collection; the delay input is 0-0.15 s while velocities reach 10 rad/s) and the scaling is
 folded into the first linear layer before saving, so the shipped network is the plain
@@ -41,6 +46,7 @@ import torch
 from exo_controller.core.features import MAX_TORQUE_NM
 from exo_controller.core.model_io import MODEL_NAMES, save_model
 from exo_controller.core.network import EcnMlp, make_network, NumpyEcn
+from exo_sim.core.ecn_distill import distill_ecn, DistillConfig, MeanEcn
 from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, EpisodeData,
                                       mirror, TERRAIN_SLOPES_DEG)
 from exo_sim.core.errors import ConfigError
@@ -76,6 +82,11 @@ class TrainEcnConfig:
         (:func:`fit_ecn`), in feature standard deviations; 0 = none. Default 0.1: over three
         seeds it raised the mean free-speed correlation on the sample bags (hip 0.89 -> 0.91,
         knee 0.40 -> 0.45; docs/ecn_training.md); 0.3 did not.
+    :param ensemble: networks trained (seeds ``seed .. seed + ensemble - 1``) whose mean is
+        distilled; 1 = the first seed's network alone is the teacher.
+    :param distill_episodes: episodes of the distillation stage (:mod:`ecn_distill`); 0 = none
+        (the trained network is shipped; needs ``ensemble`` = 1).
+    :param distill_steps: Adam steps of the student fit.
     """
 
     terrain: str
@@ -97,6 +108,9 @@ class TrainEcnConfig:
     mirror: bool = True
     target_lowpass_hz: float | None = None
     input_noise: float = 0.1
+    ensemble: int = 3
+    distill_episodes: int = 30
+    distill_steps: int = 6000
     command: str = ''
 
     def __post_init__(self) -> None:
@@ -111,6 +125,22 @@ class TrainEcnConfig:
                               f'rate\'s Nyquist), got {self.target_lowpass_hz}')
         if not (math.isfinite(self.input_noise) and 0.0 <= self.input_noise <= 2.0):
             raise ConfigError(f'input_noise must lie in [0, 2], got {self.input_noise}')
+        if self.distill_episodes < 0 or self.distill_steps < 1:
+            raise ConfigError('distill_episodes must be >= 0 and distill_steps >= 1, got '
+                              f'{self.distill_episodes}, {self.distill_steps}')
+        if self.ensemble < 1 or (self.ensemble > 1 and self.distill_episodes == 0):
+            raise ConfigError('ensemble must be >= 1, and 1 without distillation (an ensemble '
+                              f'ships as its distilled student), got ensemble {self.ensemble}, '
+                              f'distill_episodes {self.distill_episodes}')
+
+    def distill_config(self) -> DistillConfig | None:
+        """Return the distillation settings; None when ``distill_episodes`` is 0."""
+        if self.distill_episodes == 0:
+            return None
+        return DistillConfig(episodes=self.distill_episodes, episode_s=self.episode_s,
+                             steps=self.distill_steps, batch_size=self.batch_size,
+                             learning_rate=self.learning_rate, seed=self.seed,
+                             mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad)
 
 
 def normalized_target(tau_d_nm: np.ndarray) -> np.ndarray:
@@ -237,6 +267,7 @@ class TrainEcnResult:
     converged: bool = False
     wall_time_s: float = 0.0
     network: EcnMlp | None = None
+    distillation: dict | None = None
 
 
 def _versions() -> dict:
@@ -245,46 +276,44 @@ def _versions() -> dict:
             'python': platform.python_version()}
 
 
-def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> TrainEcnResult:
-    """Run the collect/aggregate/fit loop for one terrain and save the model (see module doc).
+@dataclass
+class _Member:
+    """One trained network of the ensemble: log rows, the float64 export, its numpy twin."""
 
-    Writes ``cfg.out_dir`` (save_model: weights.safetensors + model_card.json) and, with a
-    ``log_dir``, ``iterations.jsonl`` and ``checkpoints/iter_<i>/`` (a model folder per fit).
-    :raises ConfigError: bad settings; PolicyFileError: unreadable human policy.
-    """
-    torch.set_num_threads(1)
+    seed: int
+    rows: list[dict]
+    converged: bool
+    exported: EcnMlp
+    numpy_net: NumpyEcn
+    wall_time_s: float
+
+
+def _train_member(cfg: TrainEcnConfig, seed: int, pool: list, slope: float,
+                  log_dir: Path | None, progress: Callable[[str], None]) -> _Member:
+    """Run the collect/aggregate/fit loop (module doc) for one seed; log into ``log_dir``."""
     t0 = time.perf_counter()
-    policy = resolve_policy(cfg.policy)
-    if policy is None:
-        raise ConfigError('train-ecn needs a human policy (models/human_policy or --policy)')
-    policy_dir = Path(policy.card.get('path') or cfg.policy or '')
-    policy_file = policy_dir / 'policy.safetensors'
-    policy_sha = file_sha256(policy_file) if policy_file.is_file() else None
-    pool = [policy] + [resolve_policy(p) for p in cfg.extra_policies]
-    if any(p is None for p in pool):
-        raise ConfigError(f'extra_policies must be policy folders, got {cfg.extra_policies}')
-    slope = TERRAIN_SLOPES_DEG[cfg.terrain]
-    log_dir = Path(cfg.log_dir) if cfg.log_dir else None
     if log_dir:
         (log_dir / 'checkpoints').mkdir(parents=True, exist_ok=True)
         (log_dir / 'iterations.jsonl').write_text('')
-    net = make_network(cfg.seed).float()
+    net = make_network(seed).float()
     scaler: InputScaler | None = None
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     current: NumpyEcn | None = None
-    result = TrainEcnResult(model_dir=Path(cfg.out_dir))
+    rows: list[dict] = []
+    converged = False
     prev_frac = None
+    tag = f'[{cfg.terrain}]' if seed == cfg.seed else f'[{cfg.terrain} seed {seed}]'
     for it in range(cfg.iterations):
         t_it = time.perf_counter()
         specs = draw_episode_specs(cfg.episodes, slope_deg=slope, duration_s=cfg.episode_s,
-                                   seed=cfg.seed * 1000 + it,
+                                   seed=seed * 1000 + it,
                                    hip_offset_range_rad=cfg.hip_offset_range_rad)
         episodes = []
         for e, spec in enumerate(specs):
             episodes.append(collect_episode(spec, pool[e % len(pool)], current,
                                             target_lowpass_hz=cfg.target_lowpass_hz))
-            progress(f'[{cfg.terrain}] iter {it} episode {e + 1}/{len(specs)}: '
+            progress(f'{tag} iter {it} episode {e + 1}/{len(specs)}: '
                      f'{spec.speed_mps:.2f} m/s, {spec.mass_kg:.1f} kg, delay '
                      f'{spec.delay_s * 1000:.0f} ms, {len(episodes[-1].features)} samples, '
                      f'falls {episodes[-1].falls}')
@@ -304,7 +333,7 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
         x_all, y_all = np.concatenate(xs), np.concatenate(ys)
         loss = fit_ecn(net, x_all, y_all, steps=cfg.fit_steps, batch_size=cfg.batch_size,
                        learning_rate=cfg.learning_rate, w_reg=cfg.w_reg,
-                       seed=cfg.seed * 1000 + it, input_noise=cfg.input_noise)
+                       seed=seed * 1000 + it, input_noise=cfg.input_noise)
         frac = stats['bio_fraction_hip']
         change = None if prev_frac is None else abs(frac - prev_frac) / max(prev_frac, 1e-9)
         converged = (it + 1 >= cfg.min_iterations and change is not None
@@ -317,8 +346,8 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
                'bio_fraction_hip_change': round(change, 4) if change is not None else None,
                'converged': bool(converged), 'collect_s': round(t_collect, 1),
                'fit_s': round(time.perf_counter() - t_it - t_collect, 1)}
-        result.iterations.append(row)
-        progress(f'[{cfg.terrain}] iter {it}: {stats["samples"]} new / {len(x_all)} total '
+        rows.append(row)
+        progress(f'{tag} iter {it}: {stats["samples"]} new / {len(x_all)} total '
                  f'samples, falls {stats["falls"]}, RMS bio hip {stats["rms_bio_hip_nm"]:.2f} '
                  f'knee {stats["rms_bio_knee_nm"]:.2f}, exo hip {stats["rms_exo_hip_nm"]:.2f} '
                  f'knee {stats["rms_exo_knee_nm"]:.2f} N*m, bio/total hip {frac:.3f}, loss '
@@ -330,13 +359,78 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
                 f.write(json.dumps(row) + '\n')
             save_model(log_dir / 'checkpoints' / f'iter_{it}', exported,
                        name=MODEL_NAMES[cfg.terrain], terrain=cfg.terrain,
-                       training={'checkpoint_of_iteration': it, 'log': row})
+                       training={'checkpoint_of_iteration': it, 'seed': seed, 'log': row})
         if converged:
-            result.converged = True
             break
-    result.final_loss = result.iterations[-1]['loss_after_fit']
+    return _Member(seed=seed, rows=rows, converged=converged, exported=exported,
+                   numpy_net=current, wall_time_s=round(time.perf_counter() - t0, 1))
+
+
+def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> TrainEcnResult:
+    """Train ``cfg.ensemble`` networks (seeds ``seed ..``), distill them, save the model.
+
+    See the module doc. Writes ``cfg.out_dir`` (save_model: weights.safetensors +
+    model_card.json) and, with a ``log_dir``, ``iterations.jsonl`` and ``checkpoints/iter_<i>/``
+    of the first seed (a model folder per fit), ``member_<seed>/`` the same for the other seeds,
+    and ``teachers/seed_<seed>/`` the trained networks that were distilled.
+    :raises ConfigError: bad settings; PolicyFileError: unreadable human policy.
+    """
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    policy = resolve_policy(cfg.policy)
+    if policy is None:
+        raise ConfigError('train-ecn needs a human policy (models/human_policy or --policy)')
+    policy_dir = Path(policy.card.get('path') or cfg.policy or '')
+    policy_file = policy_dir / 'policy.safetensors'
+    policy_sha = file_sha256(policy_file) if policy_file.is_file() else None
+    pool = [policy] + [resolve_policy(p) for p in cfg.extra_policies]
+    if any(p is None for p in pool):
+        raise ConfigError(f'extra_policies must be policy folders, got {cfg.extra_policies}')
+    slope = TERRAIN_SLOPES_DEG[cfg.terrain]
+    log_dir = Path(cfg.log_dir) if cfg.log_dir else None
+    members = []
+    for k in range(cfg.ensemble):
+        seed = cfg.seed + k
+        member_log = None if log_dir is None else (log_dir if k == 0
+                                                   else log_dir / f'member_{seed}')
+        members.append(_train_member(cfg, seed, pool, slope, member_log, progress))
+    first = members[0]
+    result = TrainEcnResult(model_dir=Path(cfg.out_dir), iterations=first.rows,
+                            converged=first.converged,
+                            final_loss=first.rows[-1]['loss_after_fit'])
+    exported = first.exported
+    distill_cfg = cfg.distill_config()
+    if distill_cfg is not None:
+        teacher_dirs = []
+        if log_dir:
+            for m in members:
+                teacher_dirs.append(log_dir / 'teachers' / f'seed_{m.seed}')
+                save_model(teacher_dirs[-1], m.exported, name=MODEL_NAMES[cfg.terrain],
+                           terrain=cfg.terrain,
+                           training={'teacher_of': str(cfg.out_dir), 'seed': m.seed,
+                                     'final_loss': m.rows[-1]['loss_after_fit']})
+        t_distill = time.perf_counter()
+        teacher = MeanEcn([m.numpy_net for m in members])
+        distilled = distill_ecn(teacher, pool, slope, distill_cfg,
+                                progress=lambda line: progress(f'[{cfg.terrain}] {line}'))
+        exported = distilled.network
+        result.distillation = {
+            **distilled.summary(), 'teachers': len(members),
+            'teacher_seeds': [m.seed for m in members], 'steps': distill_cfg.steps,
+            'episode_s': distill_cfg.episode_s, 'seed': distill_cfg.seed,
+            'data_seed': distill_cfg.data_seed, 'mirror': distill_cfg.mirror,
+            'wall_time_s': round(time.perf_counter() - t_distill, 1),
+            'teacher_dirs': [str(d) for d in teacher_dirs],
+            'method': 'a fresh EcnMlp (seed) fitted by MSE to the mean output of the trained '
+                      'networks (seed ensemble) on states walked with that mean in the loop; '
+                      'see docs/ecn_training.md "Seed ensemble and distillation"'}
     result.wall_time_s = round(time.perf_counter() - t0, 1)
     result.network = exported
+    ensemble = [{'seed': m.seed, 'iterations': len(m.rows), 'converged': m.converged,
+                 'final_loss': m.rows[-1]['loss_after_fit'],
+                 'aggregated_samples': m.rows[-1]['aggregated_samples'],
+                 'bio_fraction_hip_last': m.rows[-1]['bio_fraction_hip'],
+                 'wall_time_s': m.wall_time_s} for m in members]
     training = {
         'command': cfg.command,
         'method': 'human policy in the loop, paper Eq. 2 (w_reg 0.01, tau_d / 50 N*m clipped), '
@@ -370,6 +464,8 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
         'mirror_augmentation': cfg.mirror,
         'target_lowpass_hz': cfg.target_lowpass_hz,
         'input_noise_std_standardized': cfg.input_noise,
+        'ensemble': ensemble,
+        'distillation': result.distillation,
         'wall_time_s': result.wall_time_s,
         'hardware': '1 CPU thread (shared 2-core machine)',
         'versions': _versions(),
