@@ -119,29 +119,20 @@ def fit_student(teacher: EcnFunction, features: np.ndarray, cfg: DistillConfig
     """Fit ``make_network(cfg.seed)`` to ``teacher`` on (N, 33) raw features; (student, MSE).
 
     Inputs are standardized for the fit and the scaling is folded into the first layer, as in
-    training, so the student is a plain EcnMlp on raw features (float64, eval mode). MSE =
-    mean over samples of the sum over the 4 joints of the squared normalized difference.
+    training, so the student is a plain EcnMlp on raw features (float64, eval mode). The fit is
+    training's :func:`~exo_sim.core.ecn_training.fit_ecn` with ``w_reg`` = 0 and no input noise
+    (Eq. 2's loss reduces to the MSE). MSE = mean over samples of the sum over the 4 joints of
+    the squared normalized difference, of the folded float64 student on the raw features.
     """
-    from exo_sim.core.ecn_training import fold_scaler, InputScaler
+    from exo_sim.core.ecn_training import fit_ecn, fold_scaler, InputScaler
     x = np.asarray(features, dtype=np.float64)
     if cfg.mirror:
         x = np.concatenate([x, mirror(x, np.zeros((len(x), 4)))[0]])
     y = teacher(x)
     scaler = InputScaler.fit(x)
-    xt = torch.as_tensor(scaler(x), dtype=torch.float32)
-    yt = torch.as_tensor(y, dtype=torch.float32)
-    net = make_network(cfg.seed).float().train()
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps,
-                                                       eta_min=cfg.learning_rate * 0.05)
-    gen = torch.Generator().manual_seed(cfg.data_seed)
-    for _ in range(cfg.steps):
-        idx = torch.randint(0, len(xt), (min(cfg.batch_size, len(xt)),), generator=gen)
-        loss = ((net(xt[idx]) - yt[idx]) ** 2).sum(dim=1).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
+    net = make_network(cfg.seed)
+    fit_ecn(net, scaler(x), y, steps=cfg.steps, batch_size=cfg.batch_size,
+            learning_rate=cfg.learning_rate, w_reg=0.0, seed=cfg.data_seed, input_noise=0.0)
     student = fold_scaler(net, scaler)
     with torch.no_grad():
         pred = student(torch.as_tensor(x, dtype=torch.float64)).numpy()
