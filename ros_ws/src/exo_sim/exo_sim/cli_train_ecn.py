@@ -71,29 +71,19 @@ def run(args) -> int:
               file=sys.stderr)
         return 2
     try:
-        if args.smoke:
-            cfg = TrainEcnConfig(terrain=args.terrain, out_dir=args.out, log_dir=args.log,
-                                 policy=args.policy, extra_policies=tuple(args.extra_policy),
-                                 iterations=1, episodes=2, episode_s=2.0,
-                                 fit_steps=200, seed=args.seed, min_iterations=1,
-                                 ensemble=args.ensemble,
-                                 distill_episodes=min(args.distill_episodes, 1),
-                                 distill_steps=100,
-                                 hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
-                                 target_lowpass_hz=args.target_lowpass_hz,
-                                 input_noise=args.input_noise, command=command)
-        else:
-            cfg = TrainEcnConfig(terrain=args.terrain, out_dir=args.out, log_dir=args.log,
-                                 policy=args.policy, extra_policies=tuple(args.extra_policy),
-                                 iterations=args.iterations,
-                                 episodes=args.episodes, episode_s=args.episode_s,
-                                 fit_steps=args.fit_steps, seed=args.seed,
-                                 ensemble=args.ensemble,
-                                 distill_episodes=args.distill_episodes,
-                                 distill_steps=args.distill_steps,
-                                 hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
-                                 target_lowpass_hz=args.target_lowpass_hz,
-                                 input_noise=args.input_noise, command=command)
+        # run size: the CI smoke's, or the options'
+        size = (dict(iterations=1, episodes=2, episode_s=2.0, fit_steps=200, min_iterations=1,
+                     distill_episodes=min(args.distill_episodes, 1), distill_steps=100)
+                if args.smoke else
+                dict(iterations=args.iterations, episodes=args.episodes,
+                     episode_s=args.episode_s, fit_steps=args.fit_steps,
+                     distill_episodes=args.distill_episodes, distill_steps=args.distill_steps))
+        cfg = TrainEcnConfig(terrain=args.terrain, out_dir=args.out, log_dir=args.log,
+                             policy=args.policy, extra_policies=tuple(args.extra_policy),
+                             seed=args.seed, ensemble=args.ensemble,
+                             hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
+                             target_lowpass_hz=args.target_lowpass_hz,
+                             input_noise=args.input_noise, command=command, **size)
         result = train_ecn(cfg, progress=lambda line: print(line, flush=True))
     except ExoSimError as err:
         print(f'exo-sim train-ecn: {err}', file=sys.stderr)
