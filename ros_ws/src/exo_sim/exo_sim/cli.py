@@ -64,23 +64,20 @@ def _run_train(args) -> int:
     from exo_sim.core.env import REWARD_VERSION
     out = args.out or default_out_dir()
     version = args.reward_version or REWARD_VERSION
-    regulation = {'speed_regulation': args.speed_regulation,
-                  'speed_input_range_mps': tuple(args.speed_input_range),
-                  'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
-                                      if args.late_slopes else None),
-                  'corner_envs': args.corner_envs}
+    common = {'out_dir': out, 'seed': args.seed, 'resume': args.resume,
+              'reward_version': version, 'learning_rate': args.learning_rate,
+              'speed_regulation': args.speed_regulation,
+              'speed_input_range_mps': tuple(args.speed_input_range),
+              'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
+                                  if args.late_slopes else None),
+              'corner_envs': args.corner_envs}
+    # run size: the CI smoke's, or the options'
+    size = ({'total_steps': 512, 'n_envs': 2, 'n_steps': 128, 'batch_size': 128, 'n_epochs': 2,
+             'checkpoint_s': 1e9} if args.smoke else
+            {'total_steps': args.steps, 'n_envs': args.n_envs, 'checkpoint_s': args.checkpoint_s})
     from exo_sim.core.errors import ConfigError
     try:
-        if args.smoke:
-            cfg = TrainConfig(out_dir=out, total_steps=512, seed=args.seed, n_envs=2,
-                              n_steps=128, batch_size=128, n_epochs=2, checkpoint_s=1e9,
-                              resume=args.resume, reward_version=version,
-                              learning_rate=args.learning_rate, **regulation)
-        else:
-            cfg = TrainConfig(out_dir=out, total_steps=args.steps, seed=args.seed,
-                              n_envs=args.n_envs, checkpoint_s=args.checkpoint_s,
-                              resume=args.resume, reward_version=version,
-                              learning_rate=args.learning_rate, **regulation)
+        cfg = TrainConfig(**common, **size)
     except ConfigError as exc:
         print(f'train-hcn: {exc}', file=sys.stderr)
         return 2
