@@ -166,3 +166,92 @@ def test_dropped_samples_do_not_feed_the_watchdog(policy):
         ctrl.push(JointSample(1040 * MS, angle[5], velocity[5]), received_ns=k * 10 * MS)
     cmd = ctrl.command_at(200 * MS)
     assert cmd.status is Status.STALE and not cmd.torque_nm.any()
+
+
+def _warm_up(ctrl, angle, velocity, n=5):
+    """n fresh 100 Hz samples, received at their stamps; returns the last command."""
+    for k in range(n):
+        cmd = ctrl.step(JointSample(k * 10 * MS, angle[k], velocity[k]), received_ns=k * 10 * MS)
+    assert cmd.status is Status.OK and cmd.torque_nm.any()
+    return cmd
+
+
+@pytest.mark.parametrize('stamp_of', [
+    lambda k: 40 * MS,                 # the same stamp over and over
+    lambda k: 30 * MS,                 # an old stamp
+    lambda k: 40 * MS - k * MS,        # stamps going backwards
+    lambda k: 40 * MS + k,             # creeping by 1 ns: never reaches the next grid point
+])
+def test_message_mode_zero_within_watchdog_of_newest_new_sample(policy, stamp_of):
+    angle, velocity = gait(10)
+    ctrl = EcnController(policy, ControllerConfig(watchdog_s=0.1))
+    _warm_up(ctrl, angle, velocity)
+    last_fresh_ns = 40 * MS
+    # 3 s of a stuck sensor at 100 Hz: nothing after watchdog_s may carry torque, and the torque
+    # is never recomputed from the stale history (it would be non-zero)
+    late = []
+    for k in range(1, 301):
+        received_ns = last_fresh_ns + k * 10 * MS
+        cmd = ctrl.step(JointSample(stamp_of(k), angle[5], velocity[5]), received_ns=received_ns)
+        if received_ns - last_fresh_ns >= 100 * MS:
+            late.append(cmd)
+    assert len(late) == 291
+    # a backward jump beyond max_gap_s restarts the history (a clock reset): warming up, zero
+    assert all(c.status in (Status.STALE, Status.WARMING_UP) for c in late)
+    assert not np.array([c.torque_nm for c in late]).any()
+
+
+def test_message_mode_resumes_with_a_new_sample_after_stale(policy):
+    angle, velocity = gait(10)
+    ctrl = EcnController(policy, ControllerConfig(watchdog_s=0.03, max_gap_s=0.05))
+    _warm_up(ctrl, angle, velocity)
+    for k in range(1, 5):
+        stale = ctrl.step(JointSample(40 * MS, angle[4], velocity[4]),
+                          received_ns=40 * MS + k * 10 * MS)
+    assert stale.status is Status.STALE
+    # the sensor recovers within max_gap_s of stamp time: the history is continuous
+    cmd = ctrl.step(JointSample(50 * MS, angle[5], velocity[5]), received_ns=90 * MS)
+    assert cmd.status is Status.OK and cmd.torque_nm.any()
+    fresh = EcnController(policy)
+    for k in range(6):
+        expected = fresh.step(JointSample(k * 10 * MS, angle[k], velocity[k]))
+    np.testing.assert_array_equal(cmd.torque_nm, expected.torque_nm)
+
+
+def test_timer_mode_stale_at_exactly_watchdog_s(policy):
+    angle, velocity = gait(10)
+    ctrl = EcnController(policy, ControllerConfig(watchdog_s=0.05))
+    for k in range(5):
+        ctrl.push(JointSample(k * 10 * MS, angle[k], velocity[k]), received_ns=k * 10 * MS)
+    assert ctrl.command_at(40 * MS + 49 * MS).status is Status.OK
+    # a watchdog timer of period watchdog_s (sim time: exact) must see the input as stale
+    assert ctrl.command_at(40 * MS + 50 * MS).status is Status.STALE
+    # repeated stamps after the zero: still stale, no torque from the old history
+    for k in range(5):
+        assert ctrl.push(JointSample(40 * MS, angle[4], velocity[4]),
+                         received_ns=100 * MS + k * MS) is not Status.BAD_INPUT
+        cmd = ctrl.command_at(100 * MS + k * MS)
+        assert cmd.status is Status.STALE and not cmd.torque_nm.any()
+
+
+def test_timer_mode_creeping_stamp_goes_stale(policy):
+    angle, velocity = gait(10)
+    ctrl = EcnController(policy, ControllerConfig(watchdog_s=0.05))
+    for k in range(5):
+        ctrl.push(JointSample(k * 10 * MS, angle[k], velocity[k]), received_ns=k * 10 * MS)
+    for k in range(1, 20):  # new stamps, but 1 ns apart: the history never advances
+        ctrl.push(JointSample(40 * MS + k, angle[4], velocity[4]),
+                  received_ns=40 * MS + k * 10 * MS)
+    assert ctrl.command_at(40 * MS + 200 * MS).status is Status.STALE
+
+
+def test_fresh_samples_report_their_receipt(policy):
+    angle, velocity = gait(10)
+    ctrl = EcnController(policy)
+    assert ctrl.last_fresh_received_ns is None
+    ctrl.push(JointSample(0, angle[0], velocity[0]), received_ns=7)
+    ctrl.push(JointSample(0, angle[0], velocity[0]), received_ns=9)    # repeated: not fresh
+    ctrl.push(JointSample(5 * MS, angle[0], velocity[0]), received_ns=11)  # between grid points
+    assert ctrl.last_fresh_received_ns == 7
+    ctrl.push(JointSample(10 * MS, angle[1], velocity[1]), received_ns=13)
+    assert ctrl.last_fresh_received_ns == 13

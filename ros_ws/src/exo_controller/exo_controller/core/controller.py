@@ -7,9 +7,16 @@ Two ways to drive it, matching the node's two trigger modes:
   per timer tick.
 
 Faults give zero torque at once (no slew limit on the way to zero): a non-finite or
-out-of-range sample (history cleared), inputs older than ``watchdog_s`` (timer mode; such a
+out-of-range sample (history cleared), no fresh sample for ``watchdog_s`` (both modes; such a
 command is stamped with the local clock, since it uses no input), fewer than 4 samples since
 start or since a gap.
+
+Watchdog: a sample is *fresh* when it advances the 100 Hz history (a new grid point). Only a
+fresh sample restarts the watchdog, since a torque is only ever computed from a new grid point:
+a repeated, older or creeping (between grid points, e.g. 1 ns later) stamp neither restarts it
+nor makes a torque be computed again from the history it already used. Its age is measured on
+the local clock (``received_ns``) and it fires at ``age >= watchdog_s``, so a watchdog timer of
+period ``watchdog_s`` started at the last fresh sample always sees the input as stale.
 
 Output delay (``output_delay_s``) is measured in input-stamp time: a command computed from the
 input stamped t is released when an input stamped >= t + delay arrives, and it is published with
@@ -124,7 +131,7 @@ class EcnController:
         self._delay = DelayLine(self.config.output_delay_s)
         self._last_output = np.zeros(N_JOINTS)
         self._last_output_stamp_ns: int | None = None
-        self._last_received_ns: int | None = None
+        self._fresh_received_ns: int | None = None
         self._computed_grid_ns: int | None = None
         self._bad_input = False
         self.bad_samples = 0
@@ -139,28 +146,55 @@ class EcnController:
         """
         received = sample.stamp_ns if received_ns is None else int(received_ns)
         if not sample_in_range(sample.angle_rad, sample.velocity_rad_s):
-            self._last_received_ns = received
+            self._fresh_received_ns = received
             self.bad_samples += 1
             self._bad_input = True
             self.history.reset()
             self._delay.clear()
             return Status.BAD_INPUT
         self._bad_input = False
-        if self.history.push(sample.stamp_ns, sample.angle_rad, sample.velocity_rad_s) >= 0:
-            self._last_received_ns = received
+        if self.history.push(sample.stamp_ns, sample.angle_rad, sample.velocity_rad_s) > 0:
+            self._fresh_received_ns = received
         return Status.OK if self.history.ready else Status.WARMING_UP
 
+    @property
+    def last_fresh_received_ns(self) -> int | None:
+        """Local receipt time (ns) of the newest fresh or rejected sample; None before any.
+
+        The watchdog counts from it; a node can restart a watchdog timer when it changes.
+        """
+        return self._fresh_received_ns
+
     def step(self, sample: JointSample, received_ns: int | None = None) -> TorqueCommand:
-        """Message mode: push one sample and return the command to publish now."""
+        """Message mode: push one sample and return the command to publish now.
+
+        Without ``received_ns`` the sample's stamp is the clock (offline use): a repeated
+        stamp then never ages, so a node must pass its local receipt time.
+        """
         self.push(sample, received_ns)
+        now_ns = sample.stamp_ns if received_ns is None else int(received_ns)
+        if not self._bad_input and self._is_stale(now_ns):
+            return self._stale(now_ns)
         return self._output(sample.stamp_ns)
 
     def command_at(self, now_ns: int) -> TorqueCommand:
-        """Timer mode: the command to publish at local time ``now_ns``."""
-        if self._last_received_ns is None or \
-                now_ns - self._last_received_ns > self.config.watchdog_s * 1e9:
-            return self._zero(now_ns, Status.STALE)  # no input is used: stamp with the clock
+        """Timer mode (and the message-mode watchdog): the command to publish at ``now_ns``."""
+        if self._is_stale(now_ns):
+            return self._stale(now_ns)
         return self._output(self.history.last_stamp_ns or 0)
+
+    def _is_stale(self, now_ns: int) -> bool:
+        return self._fresh_received_ns is None or \
+            now_ns - self._fresh_received_ns >= self.config.watchdog_s * 1e9
+
+    def _stale(self, now_ns: int) -> TorqueCommand:
+        # Queued commands were computed from inputs that are now too old to act on. The grid
+        # point already computed stays marked, so only a fresh sample yields a torque again.
+        self._delay.clear()
+        computed_grid_ns = self._computed_grid_ns
+        command = self._zero(now_ns, Status.STALE)  # no input is used: stamp with the clock
+        self._computed_grid_ns = computed_grid_ns
+        return command
 
     def raw_command(self) -> np.ndarray:
         """ECN torque in N*m (clamped) for the current history; zeros when not ready."""
