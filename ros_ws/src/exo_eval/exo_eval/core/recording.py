@@ -12,23 +12,42 @@ received sample are invisible to the recorder (compare ``received`` with the pub
 count). The count is exact for one publisher per topic; when sequence numbers go backwards
 (a second publisher, or a restarted one) the topic is flagged ``lost_exact=False``.
 
-rosbags keeps the open chunk in memory and writes the summary and ``metadata.yaml`` only on
-:meth:`BagRecorder.close`: callers must close in ``finally``.
+Crash safety: rosbags keeps a file's open chunk in memory and writes its summary only when the
+file is closed, so a recorder that dies (SIGKILL, power loss) would lose everything still open.
+:class:`BagRecorder` therefore writes the bag as a rosbag2 split bag of short *segments*: every
+``segment_s`` (0.5 s by default, checked on each write and on :meth:`BagRecorder.tick`) the open
+segment is closed into a complete MCAP file ``<bag>_<k>.mcap`` and ``metadata.yaml`` is replaced
+atomically to list every closed file. A killed recorder loses only the open segment (at most
+``segment_s`` plus one tick of data); what is left is a valid bag for rosbags, ``ros2 bag`` and
+the mcap reader, file by file. The open segment is written in the hidden folder ``.open/`` of
+the bag (ignored by readers; a killed recorder leaves it behind, holding only an MCAP header).
+:meth:`BagRecorder.close` (callers close in ``finally``) closes the last segment and, by default,
+merges the segments into the one file ``<bag>.mcap``; the merge switches ``metadata.yaml``
+atomically, so a kill during the merge leaves either bag, never a broken one.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Callable
 
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 from rosbags.typesys import get_typestore, Stores
+import yaml
 
 from exo_eval.core.errors import ExoEvalError, OutputExistsError
 
 #: Key in the bag's custom_data holding the recorder's per-topic counts (JSON).
 CUSTOM_DATA_KEY = 'exo_eval.recorder'
+#: Default segment length, s: the most a killed recorder loses (plus one tick).
+DEFAULT_SEGMENT_S = 0.5
+#: Hidden folder inside the bag that holds the segment being written.
+OPEN_DIR = '.open'
 
 
 class RecordingError(ExoEvalError):
@@ -75,47 +94,175 @@ class TopicStats:
         return data
 
 
+def _load_info(bag: Path) -> dict:
+    """The ``rosbag2_bagfile_information`` mapping of ``bag/metadata.yaml``."""
+    doc = yaml.safe_load((bag / 'metadata.yaml').read_text(encoding='utf8'))
+    return doc['rosbag2_bagfile_information']
+
+
+def _replace_metadata(bag: Path, info: dict) -> None:
+    """Write ``bag/metadata.yaml`` atomically (a reader sees the old or the new file)."""
+    tmp = bag / 'metadata.yaml.tmp'
+    tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info},
+                                  default_flow_style=False, sort_keys=False), encoding='utf8')
+    os.replace(tmp, bag / 'metadata.yaml')
+
+
+def split_bag_info(template: dict, files: list[dict], topic_counts: dict[str, int],
+                   custom_data: dict[str, str]) -> dict:
+    """metadata.yaml content of a split bag made of the closed segment ``files``.
+
+    :param template: metadata of the newest segment (format, topic metadata of every topic).
+    :param files: ``files`` entries of the segments (path, starting_time, duration,
+        message_count), in time order; at least one.
+    :param topic_counts: messages per topic over all ``files``.
+    """
+    start = min(f['starting_time']['nanoseconds_since_epoch'] for f in files)
+    end = max(f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds']
+              for f in files)
+    info = dict(template)
+    info.update({
+        'relative_file_paths': [f['path'] for f in files],
+        'duration': {'nanoseconds': max(0, end - start)},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': sum(f['message_count'] for f in files),
+        'topics_with_message_count': [
+            {'topic_metadata': t['topic_metadata'],
+             'message_count': topic_counts.get(t['topic_metadata']['name'], 0)}
+            for t in template['topics_with_message_count']],
+        'files': files,
+        'custom_data': dict(custom_data) or None,
+    })
+    return info
+
+
 class BagRecorder:
-    """Write raw CDR messages to a new rosbag2 (version 9) MCAP bag.
+    """Write raw CDR messages to a new rosbag2 (version 9) MCAP bag, in crash-safe segments.
+
+    See the module doc for the file layout. Not thread-safe: call from one thread.
 
     :param path: bag folder to create; must not exist.
+    :param segment_s: the open segment is closed once it is this old (wall time, s, > 0): the
+        most data a killed recorder loses, plus the period of :meth:`tick`.
+    :param merge_on_close: :meth:`close` merges the segments into one file ``<bag>.mcap``.
+    :param clock: monotonic clock in s (tests inject one).
     :raises OutputExistsError: ``path`` exists.
-    :raises RecordingError: the folder cannot be created.
+    :raises RecordingError: the folder cannot be created, or ``segment_s`` is not > 0.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, segment_s: float = DEFAULT_SEGMENT_S,
+                 merge_on_close: bool = True,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.path = Path(path)
+        if not segment_s > 0:
+            raise RecordingError(f'segment_s must be > 0 s, is {segment_s!r}')
         if self.path.exists():
             raise OutputExistsError(self.path)
+        try:
+            self.path.mkdir(parents=True)
+        except OSError as exc:
+            raise RecordingError(f'{self.path}: cannot create bag: {exc}') from exc
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.segment_s = float(segment_s)
+        self.merge_on_close = merge_on_close
+        self._clock = clock
+        self._types: dict[str, str] = {}
+        self._files: list[dict] = []
+        self._topic_counts: dict[str, int] = {}
+        self._template: dict | None = None
+        self._index = 0
+        self.stats: dict[str, TopicStats] = {}
+        self.closed = False
+        self._open_segment()
+
+    @property
+    def files(self) -> list[Path]:
+        """The closed MCAP files the bag's metadata.yaml lists now."""
+        return [self.path / f['path'] for f in self._files]
+
+    def _segment_folder(self) -> Path:
+        return self.path / OPEN_DIR / f'{self.path.name}_{self._index}'
+
+    def _open_segment(self) -> None:
+        self._writer = Writer(self._segment_folder(), version=9,
+                              storage_plugin=StoragePlugin.MCAP)
         try:
             self._writer.open()
         except (WriterError, OSError) as exc:
-            raise RecordingError(f'{self.path}: cannot create bag: {exc}') from exc
-        self._connections: dict[str, object] = {}
-        self.stats: dict[str, TopicStats] = {}
-        self.closed = False
+            raise RecordingError(f'{self.path}: cannot create bag segment: {exc}') from exc
+        self._connections = {topic: self._writer.add_connection(topic, msgtype,
+                                                                typestore=self._typestore)
+                             for topic, msgtype in self._types.items()}
+        self._segment_count = 0
+        self._segment_opened = self._clock()
+
+    def _close_segment(self, *, keep_empty: bool) -> None:
+        """Close the open segment, move it into the bag and relist metadata.yaml."""
+        folder = self._segment_folder()
+        self._writer.set_custom_data(CUSTOM_DATA_KEY, json.dumps(self.summary()))
+        self._writer.close()
+        if self._segment_count or (keep_empty and not self._files):
+            info = _load_info(folder)
+            name = f'{folder.name}.mcap'
+            # the file is named after its folder: moving it keeps its own metadata record true
+            os.rename(folder / name, self.path / name)
+            self._files.extend(info['files'])
+            for entry in info['topics_with_message_count']:
+                topic = entry['topic_metadata']['name']
+                self._topic_counts[topic] = (self._topic_counts.get(topic, 0)
+                                             + entry['message_count'])
+            self._template = info
+        if self._template is not None:  # also on a dropped empty last segment: fresh counts
+            _replace_metadata(self.path, split_bag_info(
+                self._template, self._files, self._topic_counts, self._custom_data()))
+        shutil.rmtree(folder)
+        self._index += 1
+
+    def _custom_data(self) -> dict[str, str]:
+        return {CUSTOM_DATA_KEY: json.dumps(self.summary())}
+
+    def tick(self) -> bool:
+        """Rotate the segment when it is ``segment_s`` old; True when it did.
+
+        Call periodically (the node: every ``segment_s / 5``) so that data is closed into a file
+        even when messages stop arriving.
+        """
+        if self.closed or self._clock() - self._segment_opened < self.segment_s:
+            return False
+        if self._segment_count:
+            self._close_segment(keep_empty=False)
+            self._open_segment()
+        else:  # nothing to lose: restart the age of the empty segment instead of a new file
+            self._segment_opened = self._clock()
+        return True
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         """Register ``topic`` with its type (message definition from the Jazzy typestore).
 
         :raises RecordingError: the type is unknown to the typestore.
         """
-        if topic in self._connections:
+        if topic in self._types:
             return
         if msgtype not in self._typestore.fielddefs:
             raise RecordingError(f'{topic}: type {msgtype} has no message definition in the '
                                  'ROS 2 Jazzy typestore; cannot record it')
         self._connections[topic] = self._writer.add_connection(topic, msgtype,
                                                                typestore=self._typestore)
+        self._types[topic] = msgtype
         self.stats[topic] = TopicStats(topic, msgtype)
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               sequence_number: int | None = None) -> None:
-        """Append one serialized message received at ``log_time_ns`` (ns since epoch)."""
+        """Append one serialized message received at ``log_time_ns`` (ns since epoch).
+
+        May close the segment (see :meth:`tick`). :raises RecordingError: on a closed bag.
+        """
+        if self.closed:
+            raise RecordingError(f'{self.path}: bag is closed')
         self._writer.write(self._connections[topic], int(log_time_ns), data)
+        self._segment_count += 1
         self.stats[topic].count(sequence_number)
+        self.tick()
 
     @property
     def total_received(self) -> int:
@@ -141,9 +288,33 @@ class BagRecorder:
                 + (f': {parts}' if parts else ': no topic seen'))
 
     def close(self) -> dict:
-        """Store the counts in custom_data, write summary and metadata.yaml; idempotent."""
+        """Close the last segment, merge (see ``merge_on_close``), store the counts; idempotent.
+
+        The counts go into custom_data of metadata.yaml and of every MCAP file written.
+        """
         if not self.closed:
             self.closed = True
-            self._writer.set_custom_data(CUSTOM_DATA_KEY, json.dumps(self.summary()))
-            self._writer.close()
+            self._close_segment(keep_empty=True)
+            if self.merge_on_close and len(self._files) > 1:
+                self._merge()
+            shutil.rmtree(self.path / OPEN_DIR, ignore_errors=True)
         return self.summary()
+
+    def _merge(self) -> None:
+        """Copy every segment into ``<bag>.mcap``, switch metadata.yaml, delete the segments."""
+        work = self.path / OPEN_DIR / self.path.name
+        merged = Writer(work, version=9, storage_plugin=StoragePlugin.MCAP)
+        merged.set_custom_data(CUSTOM_DATA_KEY, json.dumps(self.summary()))
+        with Reader(self.path) as reader, merged:
+            conns = {c.id: merged.add_connection(c.topic, c.msgtype, typestore=self._typestore)
+                     for c in reader.connections}
+            for conn, log_time_ns, data in reader.messages():
+                merged.write(conns[conn.id], log_time_ns, data)
+        name = f'{self.path.name}.mcap'
+        os.rename(work / name, self.path / name)
+        segments = self.files
+        info = _load_info(work)
+        self._files = info['files']
+        _replace_metadata(self.path, info)
+        for segment in segments:
+            segment.unlink()
