@@ -14,8 +14,9 @@ from exo_controller.core.network import make_network
 from exo_sim.cli import main
 from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, EpisodeSpec,
                                       lowpass, mirror, segment_samples)
-from exo_sim.core.ecn_training import (ecn_loss, fit_ecn, fold_scaler, InputScaler,
-                                       normalized_target, TrainEcnConfig)
+from exo_sim.core.ecn_fit import ecn_loss, fit_ecn, fold_scaler, InputScaler, \
+    normalized_target
+from exo_sim.core.ecn_training import TrainEcnConfig
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.runner import default_policy_dir
 
@@ -281,3 +282,19 @@ def test_without_distillation_the_first_trained_network_is_shipped(tmp_path):
     # an ensemble without distillation cannot ship as one network
     assert main(['train-ecn', '--terrain', 'level', '--out', str(tmp_path / 'bad'), '--smoke',
                  '--distill-episodes', '0']) == 2
+
+
+def test_fitting_primitives_import_neither_training_nor_distillation():
+    """Training imports distillation and both import ecn_fit; nothing imports back up."""
+    import ast
+    import exo_sim.core.ecn_distill as distill
+    import exo_sim.core.ecn_fit as fit
+
+    def imported(module) -> set[str]:
+        tree = ast.parse(open(module.__file__).read())
+        return {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)} | {
+            alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+            for alias in node.names}
+
+    assert 'exo_sim.core.ecn_training' not in imported(distill)
+    assert not {'exo_sim.core.ecn_training', 'exo_sim.core.ecn_distill'} & imported(fit)

@@ -23,6 +23,7 @@ import torch
 from exo_controller.core.features import MAX_TORQUE_NM
 from exo_controller.core.network import EcnMlp, make_network
 from exo_sim.core.ecn_dataset import collect_episode, draw_episode_specs, mirror
+from exo_sim.core.ecn_fit import fit_ecn, fold_scaler, InputScaler
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.policy import WalkPolicy
 
@@ -120,11 +121,10 @@ def fit_student(teacher: EcnFunction, features: np.ndarray, cfg: DistillConfig
 
     Inputs are standardized for the fit and the scaling is folded into the first layer, as in
     training, so the student is a plain EcnMlp on raw features (float64, eval mode). The fit is
-    training's :func:`~exo_sim.core.ecn_training.fit_ecn` with ``w_reg`` = 0 and no input noise
+    training's :func:`~exo_sim.core.ecn_fit.fit_ecn` with ``w_reg`` = 0 and no input noise
     (Eq. 2's loss reduces to the MSE). MSE = mean over samples of the sum over the 4 joints of
     the squared normalized difference, of the folded float64 student on the raw features.
     """
-    from exo_sim.core.ecn_training import fit_ecn, fold_scaler, InputScaler
     x = np.asarray(features, dtype=np.float64)
     if cfg.mirror:
         x = np.concatenate([x, mirror(x, np.zeros((len(x), 4)))[0]])

@@ -22,10 +22,10 @@ Seed ensemble and distillation (unless ``distill_episodes`` = 0): the loop runs 
 states walked with it in the loop (:mod:`exo_sim.core.ecn_distill`). The student is shipped
 (one plain EcnMlp, as without), the teachers are kept in ``log_dir/teachers``.
 
-Input scaling: the network is trained on standardized inputs ((x - mean) / sd of the first
-collection; the delay input is 0-0.15 s while velocities reach 10 rad/s) and the scaling is
-folded into the first linear layer before saving, so the shipped network is the plain
-:class:`~exo_controller.core.network.EcnMlp` on raw features.
+Input scaling: the network is trained on standardized inputs (the scaler of the first
+collection) and the scaling is folded into the first layer before saving
+(:mod:`exo_sim.core.ecn_fit`, which also holds the loss and the Adam fit), so the shipped
+network is the plain :class:`~exo_controller.core.network.EcnMlp` on raw features.
 """
 
 from __future__ import annotations
@@ -46,14 +46,14 @@ import torch
 from exo_controller.core.features import MAX_TORQUE_NM
 from exo_controller.core.model_io import MODEL_NAMES, save_model
 from exo_controller.core.network import EcnMlp, make_network, NumpyEcn
-from exo_sim.core.ecn_distill import distill_ecn, DistillConfig, MeanEcn
 from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, EpisodeData,
                                       mirror, TERRAIN_SLOPES_DEG)
+from exo_sim.core.ecn_distill import distill_ecn, DistillConfig, MeanEcn
+from exo_sim.core.ecn_fit import (evaluate_loss, fit_ecn, fold_scaler, InputScaler,
+                                  normalized_target, W_REG)
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.runner import resolve_policy
 from exo_sim.core.sensors import PELVIS_TILT_RAD
-
-W_REG = 0.01
 
 
 @dataclass(frozen=True)
@@ -141,89 +141,6 @@ class TrainEcnConfig:
                              steps=self.distill_steps, batch_size=self.batch_size,
                              learning_rate=self.learning_rate, seed=self.seed,
                              mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad)
-
-
-def normalized_target(tau_d_nm: np.ndarray) -> np.ndarray:
-    """``clip(tau_d / 50 N*m, -1, 1)`` (paper Eq. 2 target)."""
-    return np.clip(np.asarray(tau_d_nm) / MAX_TORQUE_NM, -1.0, 1.0)
-
-
-def ecn_loss(predicted: torch.Tensor, target: torch.Tensor, w_reg: float = W_REG
-             ) -> torch.Tensor:
-    """Eq. 2: mean over samples of ``||target - predicted||^2 + w_reg ||predicted||^2``."""
-    return ((target - predicted) ** 2 + w_reg * predicted ** 2).sum(dim=1).mean()
-
-
-@dataclass(frozen=True)
-class InputScaler:
-    """Per-feature standardization ``(x - mean) / sd`` (sd floored at 1e-6)."""
-
-    mean: np.ndarray
-    sd: np.ndarray
-
-    @classmethod
-    def fit(cls, features: np.ndarray) -> InputScaler:
-        """Mean and sd of (N, 33) features."""
-        return cls(features.mean(axis=0), np.maximum(features.std(axis=0), 1e-6))
-
-    def __call__(self, features: np.ndarray) -> np.ndarray:
-        return (features - self.mean) / self.sd
-
-
-def fold_scaler(net: EcnMlp, scaler: InputScaler) -> EcnMlp:
-    """Float64 copy of ``net`` that takes raw features: scaling folded into layer 1."""
-    out = EcnMlp().double()
-    out.load_state_dict({k: v.double() for k, v in net.state_dict().items()})
-    first = out.net[0]
-    mean = torch.as_tensor(scaler.mean, dtype=torch.float64)
-    sd = torch.as_tensor(scaler.sd, dtype=torch.float64)
-    with torch.no_grad():
-        w = first.weight / sd
-        first.bias.copy_(first.bias - w @ mean)
-        first.weight.copy_(w)
-    return out.eval()
-
-
-def fit_ecn(net: EcnMlp, x: np.ndarray, y: np.ndarray, *, steps: int, batch_size: int,
-            learning_rate: float, w_reg: float, seed: int, input_noise: float = 0.0) -> float:
-    """Adam on Eq. 2 (minibatches, fixed seed, cosine-decayed step size); in place.
-
-    :param x: (N, 33) standardized features. :param y: (N, 4) normalized targets.
-    :param input_noise: std of Gaussian noise added to every standardized kinematic feature of
-        each minibatch (in units of that feature's std; the delay input, column 33, is left
-        alone); 0 = none.
-    :returns: the loss of Eq. 2 on all of (x, y) after fitting (without noise).
-    """
-    gen = torch.Generator().manual_seed(seed)
-    xt = torch.as_tensor(x, dtype=torch.float32)
-    yt = torch.as_tensor(y, dtype=torch.float32)
-    net.float().train()
-    opt = torch.optim.Adam(net.parameters(), lr=learning_rate)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps,
-                                                       eta_min=learning_rate * 0.05)
-    n = len(xt)
-    noise_scale = torch.full((xt.shape[1],), float(input_noise))
-    noise_scale[-1] = 0.0
-    for _ in range(steps):
-        idx = torch.randint(0, n, (min(batch_size, n),), generator=gen)
-        xb = xt[idx]
-        if input_noise > 0.0:
-            xb = xb + noise_scale * torch.randn(xb.shape, generator=gen)
-        loss = ecn_loss(net(xb), yt[idx], w_reg)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-    return evaluate_loss(net, x, y, w_reg)
-
-
-def evaluate_loss(net: EcnMlp, x: np.ndarray, y: np.ndarray, w_reg: float) -> float:
-    """Eq. 2 loss of ``net`` on standardized ``x`` and normalized ``y``."""
-    net.eval()
-    dtype = next(net.parameters()).dtype
-    with torch.no_grad():
-        pred = net(torch.as_tensor(x, dtype=dtype))
-        return float(ecn_loss(pred, torch.as_tensor(y, dtype=dtype), w_reg))
 
 
 def _rms(x: np.ndarray) -> float:
