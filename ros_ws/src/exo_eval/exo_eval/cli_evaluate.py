@@ -3,14 +3,18 @@
 ::
 
     exo-eval evaluate --bags DIR|BAG --models DIR [--model NAME] [--delays 0,0.05,0.1,0.15]
-                      [--mismatch] [--max-lag-s 0.2] [--no-figures] [--quiet] --out DIR
+                      [--mismatch] [--baselines] [--max-lag-s 0.2] [--no-figures] [--quiet]
+                      --out DIR
 
 Each trial gets the model of its condition (``ecn_level`` for level speeds, ``ecn_incline_5``
 ... for ramps); ``--model`` forces one model for all; ``--mismatch`` also runs ``ecn_level`` on
 ramp trials. A trial whose condition model is missing from ``--models`` is skipped with a
 message (and listed in metrics.json); if nothing could be evaluated the command fails.
 ``--delays`` are torque delays applied to the inferred torque (s), not the network's delay
-input (kept at 0.025 s). Writes metrics.json, table1.md, table1.csv, report.md and figures/
+input (kept at 0.025 s). ``--baselines`` adds, beside the models, the simplest predictors a
+user would try (``baseline_ridge``: ridge regression of the 32 kinematic features;
+``baseline_phase``: normative moment curve by gait phase; both fitted on the bundled Schwartz
+2008 curves only), evaluated on the same trials and delays. Writes metrics.json, table1.md, table1.csv, report.md and figures/
 into ``--out``; progress on stderr, then a one-line summary with the throughput.
 
 Exit codes: 0 success, 2 bad input (bags, models, arguments), 1 nothing evaluated.
@@ -46,6 +50,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              'torque (default: 0,0.05,0.1,0.15)')
     parser.add_argument('--mismatch', action='store_true',
                         help='also evaluate the level model ecn_level on ramp trials')
+    parser.add_argument('--baselines', action='store_true',
+                        help='also evaluate baseline_ridge and baseline_phase (fitted on the '
+                             'bundled Schwartz curves) on every evaluated trial')
     parser.add_argument('--max-lag-s', type=float, default=0.2,
                         help='search range of the peak cross-correlation, s (default 0.2)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
@@ -70,6 +77,7 @@ def parse_delays(text: str) -> list[float]:
 def run(args: argparse.Namespace) -> int:
     """Execute ``exo-eval evaluate``; returns the exit code."""
     from exo_eval.core.bags import find_bags, read_trial
+    from exo_eval.core.baselines import BASELINE_NAMES
     from exo_eval.core.errors import ExoEvalError
     from exo_eval.core.evaluate import (build_metrics_document, evaluate_trials,
                                         iter_with_progress, write_outputs)
@@ -93,11 +101,14 @@ def run(args: argparse.Namespace) -> int:
         result = evaluate_trials(trials, models_dir=args.models, model=args.model,
                                  delays_s=args.delays, mismatch=args.mismatch,
                                  max_lag_s=args.max_lag_s, with_profiles=not args.no_figures,
+                                 baselines=BASELINE_NAMES if args.baselines else (),
                                  on_skip=err)
         settings = {'torque_delays_s': list(args.delays), 'network_delay_s': 0.025,
                     'max_lag_s': args.max_lag_s, 'sample_rate_hz': 100.0,
                     'min_coverage': 0.95, 'mismatch': bool(args.mismatch),
                     'forced_model': args.model}
+        if args.baselines:
+            settings['baselines'] = list(BASELINE_NAMES)
         if not result.records:
             err(f'error: nothing evaluated ({len(result.skipped)} trial(s) skipped: no '
                 f'matching model under {args.models})')

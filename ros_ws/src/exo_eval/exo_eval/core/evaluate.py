@@ -30,7 +30,8 @@ Trial record (contract field names; floats rounded to :data:`DECIMALS` decimals,
     power_by_joint {hip_flexion_l, ...: {pred: {...}, gt: {...}}}
 
 ``model_role``: ``matched`` (the model of :func:`~exo_eval.core.trial.model_for_condition`),
-``mismatch`` (``ecn_level`` on a ramp, paper Fig. 5) or ``forced`` (any other model).
+``mismatch`` (``ecn_level`` on a ramp, paper Fig. 5), ``baseline`` (a ``baseline_*`` predictor of
+:mod:`exo_eval.core.baselines`) or ``forced`` (any other model).
 ``n_valid``: samples (rows) where the ground-truth and predicted power of all four joints
 are valid. ``coverage``: fraction of ground-truth-valid samples after the expected gap (3
 warm-up rows + the torque delay) that have a finite prediction; ``incomplete`` = coverage <
@@ -45,8 +46,9 @@ Document (``metrics.json``, :func:`build_metrics_document`)::
                    delay_s, n_subjects, subjects, n_incomplete, xcorr, xcorr_peak, power
                    (means over subjects, same shape as a record) and sd {xcorr, xcorr_peak,
                    power} (sample SD over subjects, 0 for one subject)]
-    environments  [per (environment, model_role, delay_s): conditions, models, xcorr,
-                   xcorr_peak, power (mean of the condition means, paper Table 1 b), sd]
+    environments  [per (environment, model_role, delay_s), and per baseline model: conditions,
+                   models, xcorr, xcorr_peak, power (mean of the condition means, paper
+                   Table 1 b), sd]
     skipped       [{subject, condition, model, reason}]
 """
 
@@ -67,6 +69,7 @@ from exo_controller.core.features import HISTORY_LEN, JOINT_NAMES, SAMPLE_RATE_H
 from exo_controller.core.model_io import LoadedModel, load_model, resolve_model_path
 
 from exo_eval.core import gait, metrics
+from exo_eval.core.baselines import BASELINE_NAMES, baseline_summary, predict_baseline_nm
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.inference import delay_samples, delay_torque, predict_torque_nm
 from exo_eval.core.trial import Trial, environment_of, model_for_condition
@@ -84,6 +87,8 @@ CONDITION_ORDER: tuple[str, ...] = ('level_0.6', 'level_1.2', 'level_1.8', 'leve
                                     'level_2.5', 'incline_5', 'incline_10', 'decline_5',
                                     'decline_10')
 ENVIRONMENTS: tuple[str, ...] = ('level', 'incline', 'decline')
+#: Model names of baseline predictors start with this (contract).
+BASELINE_PREFIX = 'baseline_'
 UNITS = {
     'torque_gt': 'N*m/kg (biological moment)',
     'torque_pred': 'N*m/kg (ECN torque in N*m divided by the subject mass)',
@@ -94,7 +99,9 @@ UNITS = {
 
 
 def model_role(condition: str, model_name: str) -> str:
-    """Return ``matched``, ``mismatch`` (ecn_level on a ramp) or ``forced`` (module docstring)."""
+    """Return ``matched``, ``mismatch``, ``baseline`` or ``forced`` (module docstring)."""
+    if model_name.startswith(BASELINE_PREFIX):
+        return 'baseline'
     if model_name == model_for_condition(condition):
         return 'matched'
     if model_name == 'ecn_level' and not condition.startswith('level'):
@@ -516,14 +523,18 @@ def _add_mean_and_sd(entry: dict, members: list[dict]) -> None:
 def aggregate_environments(table: list[dict]) -> list[dict]:
     """Per (environment, model_role, delay_s): mean and SD over the condition means.
 
-    Same as the paper's Table 1 (b): e.g. level = mean of the five level-speed means.
+    Same as the paper's Table 1 (b): e.g. level = mean of the five level-speed means. Each
+    baseline model gets rows of its own (role ``baseline``).
     """
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for entry in table:
-        groups[(entry['environment'], entry['model_role'], entry['delay_s'])].append(entry)
+        # each baseline is its own row; the ECN roles pool their per-condition models
+        model = entry['model'] if entry['model_role'] == 'baseline' else ''
+        groups[(entry['environment'], entry['model_role'], entry['delay_s'], model)
+               ].append(entry)
     env_order = {e: i for i, e in enumerate(ENVIRONMENTS)}
     out = []
-    for key in sorted(groups, key=lambda k: (env_order.get(k[0], 9), k[0], k[1], k[2])):
+    for key in sorted(groups, key=lambda k: (env_order.get(k[0], 9), k[0], k[1], k[2], k[3])):
         members = groups[key]
         entry = {'environment': key[0], 'model_role': key[1], 'delay_s': key[2],
                  'conditions': [m['condition'] for m in members],
@@ -692,6 +703,7 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
                     delays_s: Sequence[float] = DEFAULT_DELAYS_S, mismatch: bool = False,
                     max_lag_s: float = metrics.DEFAULT_MAX_LAG_S,
                     with_profiles: bool = True,
+                    baselines: Sequence[str] = (),
                     on_skip: Callable[[str], None] | None = None) -> EvaluationResult:
     """Batch-evaluate trials offline (no ROS).
 
@@ -710,11 +722,19 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     Torque delays (``delays_s``) shift the inferred torque (:func:`~exo_eval.core.inference.
     delay_torque`); the network's delay input stays at 0.025 s.
 
+    ``baselines`` (names of :data:`exo_eval.core.baselines.BASELINE_NAMES`) are evaluated on
+    every trial that any model was evaluated on, with the same delays; their records have
+    ``model`` = the baseline's name and ``model_role`` ``baseline``.
+
     :param trials: any iterable (a generator reading bags keeps memory flat).
     :raises exo_controller.core.errors.ModelError: forced model missing, or an invalid model.
-    :raises ExoEvalError: bad delays.
+    :raises ExoEvalError: bad delays, unknown baseline.
     """
     delays = [float(d) for d in delays_s]
+    unknown = [b for b in baselines if b not in BASELINE_NAMES]
+    if unknown:
+        raise ExoEvalError(f'unknown baseline(s) {", ".join(unknown)}; known: '
+                           f'{", ".join(BASELINE_NAMES)}')
     if not delays:
         raise ExoEvalError('no torque delays given (need at least one, e.g. 0)')
     for d in delays:
@@ -730,7 +750,7 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     try:
         _evaluate_loop(trials, library, result, forced_name=forced_name, mismatch=mismatch,
                        delays=delays, max_lag_s=max_lag_s, with_profiles=with_profiles,
-                       on_skip=on_skip)
+                       baselines=tuple(baselines), on_skip=on_skip)
     finally:
         torch.set_num_threads(threads)
     return result
@@ -738,10 +758,11 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
 
 def _evaluate_loop(trials: Iterable[Trial], library: ModelLibrary, result: EvaluationResult, *,
                    forced_name: str | None, mismatch: bool, delays: list[float],
-                   max_lag_s: float, with_profiles: bool,
+                   max_lag_s: float, with_profiles: bool, baselines: tuple[str, ...],
                    on_skip: Callable[[str], None] | None) -> None:
     for trial in trials:
         cycles = None
+        evaluated = False
         for name in models_for_trial(trial, forced=forced_name, mismatch=mismatch):
             loaded = library.get(name)
             if loaded is None:
@@ -756,15 +777,36 @@ def _evaluate_loop(trials: Iterable[Trial], library: ModelLibrary, result: Evalu
             if cycles is None:
                 cycles = trial_cycles(trial)
             torque = predict_torque_nm(loaded, trial)
-            shifted = [(d, torque if d == 0 else delay_torque(torque, d)) for d in delays]
-            recs = evaluate_trial_batch(trial, [tq for _, tq in shifted], model_name=name,
-                                        delays_s=delays, max_lag_s=max_lag_s, cycles=cycles)
-            result.compute_s += time.perf_counter() - t0
-            result.records.extend(recs)
-            result.n_sample_evaluations += sum(r['n_samples'] for r in recs)
-            if with_profiles:
-                result.profiles.extend(trial_profiles(trial, tq, model_name=name, delay_s=d,
-                                                      cycles=cycles) for d, tq in shifted)
+            _add_prediction(result, trial, torque, name, delays=delays, max_lag_s=max_lag_s,
+                            cycles=cycles, with_profiles=with_profiles, started=t0)
+            evaluated = True
+        if not evaluated:
+            continue
+        for name in baselines:
+            result.models.setdefault(name, baseline_summary(name))
+            t0 = time.perf_counter()
+            torque = predict_baseline_nm(name, trial)
+            _add_prediction(result, trial, torque, name, delays=delays, max_lag_s=max_lag_s,
+                            cycles=cycles, with_profiles=with_profiles, started=t0)
+
+
+def _add_prediction(result: EvaluationResult, trial: Trial, torque_nm: np.ndarray, name: str, *,
+                    delays: list[float], max_lag_s: float,
+                    cycles: tuple[np.ndarray, np.ndarray], with_profiles: bool,
+                    started: float) -> None:
+    """Evaluate one (N, 4) N*m prediction of a trial at every delay into ``result``.
+
+    :param started: ``time.perf_counter()`` when its inference began (for ``compute_s``).
+    """
+    shifted = [(d, torque_nm if d == 0 else delay_torque(torque_nm, d)) for d in delays]
+    recs = evaluate_trial_batch(trial, [tq for _, tq in shifted], model_name=name,
+                                delays_s=delays, max_lag_s=max_lag_s, cycles=cycles)
+    result.compute_s += time.perf_counter() - started
+    result.records.extend(recs)
+    result.n_sample_evaluations += sum(r['n_samples'] for r in recs)
+    if with_profiles:
+        result.profiles.extend(trial_profiles(trial, tq, model_name=name, delay_s=d,
+                                              cycles=cycles) for d, tq in shifted)
 
 
 def iter_with_progress(items: Sequence, desc: str, enabled: bool = True) -> Iterator:

@@ -98,6 +98,18 @@ def forward_normalized(network: torch.nn.Module, features: np.ndarray) -> np.nda
     return x.numpy()
 
 
+def history_invalid(ok: np.ndarray) -> np.ndarray:
+    """(N,) bool: rows whose 4-sample window holds a sample with ``ok`` False.
+
+    A bad sample clears the controller's history, so it commands zero until 4 good samples
+    follow it.
+    """
+    n = ok.shape[0]
+    cum = np.concatenate([[0], np.cumsum(~ok, dtype=np.int64)])
+    lo = np.maximum(np.arange(n) - (HISTORY_LEN - 1), 0)
+    return (cum[np.arange(n) + 1] - cum[lo]) > 0
+
+
 def predict_torque_nm_arrays(model: LoadedModel, angle_rad: np.ndarray,
                              velocity_rad_s: np.ndarray, *,
                              network_delay_s: float = DEFAULT_DELAY_S,
@@ -110,7 +122,6 @@ def predict_torque_nm_arrays(model: LoadedModel, angle_rad: np.ndarray,
     """
     angle = np.asarray(angle_rad, dtype=np.float64)
     velocity = np.asarray(velocity_rad_s, dtype=np.float64)
-    n = angle.shape[0]
     ok = samples_in_range(angle, velocity)
     all_ok = bool(ok.all())
     if not all_ok:
@@ -123,12 +134,7 @@ def predict_torque_nm_arrays(model: LoadedModel, angle_rad: np.ndarray,
     normalized *= max_torque
     torque = clamp_torque(normalized, max_torque)
     if not all_ok:
-        # a bad sample clears the controller's history: zero until 4 good samples follow it
-        bad = (~ok).astype(np.int64)
-        cum = np.concatenate([[0], np.cumsum(bad)])
-        lo = np.maximum(np.arange(n) - (HISTORY_LEN - 1), 0)
-        bad_window = (cum[np.arange(n) + 1] - cum[lo]) > 0
-        torque[bad_window] = 0.0
+        torque[history_invalid(ok)] = 0.0
     torque[:HISTORY_LEN - 1] = warmup_fill
     return torque
 

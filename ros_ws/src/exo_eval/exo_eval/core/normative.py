@@ -173,19 +173,28 @@ def periodic_spline(phase: np.ndarray, values: np.ndarray) -> CubicSpline:
     return CubicSpline(phase, y, bc_type='periodic')
 
 
-def normative_trial(speed_class: str, duration_s: float = 20.0,
-                    path: str | Path | None = None) -> Trial:
-    """Build a synthetic 100 Hz level-walking :class:`Trial` tiled from a class's mean cycle.
+def tile_cycle(cycle: dict[str, np.ndarray], stride_time_s: float, duration_s: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Tile one mean gait cycle into 100 Hz bilateral hip/knee signals.
 
-    Left leg phase ``t / T`` (heel strike at t = 0), right leg half a cycle later; ``T`` is
-    :attr:`SpeedClass.stride_time_s`. Velocities by central differences of the angles.
-    Subject :data:`SYNTHETIC_SUBJECT`, mass :data:`SYNTHETIC_MASS_KG`.
+    Left leg phase ``t / T`` (phase 0 at t = 0), right leg half a cycle later; each curve is a
+    :func:`periodic_spline` through the cycle. Velocities by central differences of the angles.
+
+    :param cycle: ``phase`` (P,) in [0, 1] and ``{hip,knee}_angle_rad``,
+        ``{hip,knee}_moment_nm_kg`` (P,) in the project convention (flexion-positive).
+    :param stride_time_s: duration ``T`` of one cycle, s (> 0).
+    :param duration_s: trial length, s; ``round(duration_s * 100) + 1`` samples.
+    :returns: ``time_s`` (N,), ``angle_rad``, ``velocity_rad_s``, ``moment_nm_kg`` (N, 4) in
+        JOINT_NAMES order (hip_l, hip_r, knee_l, knee_r).
+    :raises ValueError: non-positive stride time or duration.
     """
-    spec = SPEED_CLASSES[speed_class]
-    cycle = normative_cycle(speed_class, path)
+    if not (math.isfinite(stride_time_s) and stride_time_s > 0):
+        raise ValueError(f'stride time must be > 0 s, found {stride_time_s!r}')
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f'duration must be > 0 s, found {duration_s!r}')
     n = int(round(duration_s * SAMPLE_RATE_HZ)) + 1
     time_s = np.arange(n) / SAMPLE_RATE_HZ
-    phase_l = np.mod(time_s / spec.stride_time_s, 1.0)
+    phase_l = np.mod(time_s / stride_time_s, 1.0)
     phase_r = np.mod(phase_l + 0.5, 1.0)
     columns = []
     for quantity in ('angle_rad', 'moment_nm_kg'):
@@ -197,6 +206,19 @@ def normative_trial(speed_class: str, duration_s: float = 20.0,
         columns.append(np.column_stack([cols[0][0], cols[0][1], cols[1][0], cols[1][1]]))
     angle, moment = columns
     velocity = np.gradient(angle, 1.0 / SAMPLE_RATE_HZ, axis=0)
+    return time_s, angle, velocity, moment
+
+
+def normative_trial(speed_class: str, duration_s: float = 20.0,
+                    path: str | Path | None = None) -> Trial:
+    """Build a synthetic 100 Hz level-walking :class:`Trial` tiled from a class's mean cycle.
+
+    :func:`tile_cycle` at :attr:`SpeedClass.stride_time_s` (left leg heel strike at t = 0).
+    Subject :data:`SYNTHETIC_SUBJECT`, mass :data:`SYNTHETIC_MASS_KG`.
+    """
+    spec = SPEED_CLASSES[speed_class]
+    cycle = normative_cycle(speed_class, path)
+    time_s, angle, velocity, moment = tile_cycle(cycle, spec.stride_time_s, duration_s)
     json_path = Path(path) if path is not None else default_json_path()
     metadata = {
         'source': 'Schwartz 2008 normative gait (ensemble means of typically developing '

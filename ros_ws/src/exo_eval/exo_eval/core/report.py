@@ -6,8 +6,9 @@ subjects, both legs pooled); (b) the mean of the condition means per environment
 conditions evaluated in it). Conditions without data show ``-``; other evaluated conditions
 (e.g. level 0.9 m/s) get their own column in paper order. Each condition uses its own model
 (``model_role`` ``matched``) at torque delay 0 when present, else the forced model;
-``table1.md`` adds the paper's published numbers and, when evaluated, the mismatch block
-(``ecn_level`` on ramps).
+``table1.md`` adds the paper's published numbers and, when evaluated, the baselines beside the
+model (``model_role`` ``baseline``, same trials and delay) and the mismatch block (``ecn_level``
+on ramps).
 
 Everything here is a pure function of the document, so identical documents give identical files.
 """
@@ -71,7 +72,7 @@ def table1_entries(document: dict) -> dict[str, dict]:
     rank = {'matched': 0, 'forced': 1, 'mismatch': 2}
     chosen: dict[str, dict] = {}
     for entry in table:
-        if entry['delay_s'] != delay:
+        if entry['delay_s'] != delay or entry['model_role'] == 'baseline':
             continue
         cond = entry['condition']
         best = chosen.get(cond)
@@ -79,6 +80,17 @@ def table1_entries(document: dict) -> dict[str, dict]:
         if best is None or key < (rank.get(best['model_role'], 3), best['model']):
             chosen[cond] = entry
     return chosen
+
+
+def baseline_entries(document: dict) -> dict[str, dict[str, dict]]:
+    """``{baseline model: {condition: table entry}}`` at the baseline delay, models sorted."""
+    table = document.get('table', [])
+    delay = _baseline_delay([e for e in table if e['model_role'] != 'baseline'] or table)
+    out: dict[str, dict[str, dict]] = {}
+    for e in table:
+        if e['model_role'] == 'baseline' and e['delay_s'] == delay:
+            out.setdefault(e['model'], {})[e['condition']] = e
+    return dict(sorted(out.items()))
 
 
 def mismatch_entries(document: dict) -> dict[str, dict]:
@@ -164,6 +176,24 @@ def table1_markdown(document: dict) -> str:
     parts.append('\nPaper (You & Zhou, Table 1 b), for comparison:\n')
     parts.append(_md_table(env_header, [[ROW_LABELS[k]] + [f'{v:.2f}' for v in PAPER_TABLE1B[k]]
                                         for k in XCORR_KEYS]))
+    base = baseline_entries(document)
+    if base:
+        parts.append('\n## Baselines beside the model (same trials and torque delay)\n')
+        parts.append('`baseline_ridge`: ridge regression of the 32 kinematic features; '
+                     '`baseline_phase`: normative moment curve by gait phase; both fitted on '
+                     'the bundled Schwartz 2008 curves only. The model must beat them.\n')
+        evaluated = [c for c in conds if c in chosen or any(c in b for b in base.values())]
+        predictors = [('ECN', chosen)] + list(base.items())
+        rows = []
+        for k in XCORR_KEYS:
+            for label, entries in predictors:
+                means = environment_means(entries)
+                rows.append([f'{ROW_LABELS[k]}, {label}']
+                            + [_fmt(entries[c]['xcorr'].get(k), 2) if c in entries else MISSING
+                               for c in evaluated]
+                            + [_fmt(means[e][k], 2) for e in ENVIRONMENTS])
+        parts.append(_md_table([''] + [column_label(c) for c in evaluated]
+                               + [ENV_LABELS[e] for e in ENVIRONMENTS], rows))
     mism = mismatch_entries(document)
     if mism:
         ramp = sorted({c for c in CONDITION_ORDER if not c.startswith('level')} | set(mism),
@@ -180,7 +210,8 @@ def table1_csv(document: dict) -> str:
     """Return the text of ``table1.csv``.
 
     One header; part ``a`` rows fill the condition columns, part ``b`` rows the environment
-    columns (6 decimals, ``-`` = not evaluated, empty = not applicable).
+    columns (6 decimals, ``-`` = not evaluated, empty = not applicable); rows whose part is a
+    baseline's name (``baseline_ridge``, ...) give that baseline's values in both.
     """
     chosen = table1_entries(document)
     conds = _conditions_shown(document, chosen)
@@ -196,6 +227,13 @@ def table1_csv(document: dict) -> str:
     for key in XCORR_KEYS:
         writer.writerow(['b', ROW_LABELS[key]] + [''] * len(conds)
                         + [_fmt(env[e][key], 6) for e in ENVIRONMENTS])
+    for model, entries in baseline_entries(document).items():
+        means = environment_means(entries)
+        for key in XCORR_KEYS:
+            writer.writerow([model, ROW_LABELS[key]]
+                            + [_fmt(entries[c]['xcorr'].get(key), 6) if c in entries
+                               else MISSING for c in conds]
+                            + [_fmt(means[e][key], 6) for e in ENVIRONMENTS])
     return buf.getvalue()
 
 
