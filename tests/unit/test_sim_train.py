@@ -236,3 +236,29 @@ def test_corner_envs_draw_the_hard_corner_beyond_the_curriculum_only():
     assert ranges_per_env(2.0, TrainConfig(out_dir='x')) == [ranges_for(2.0, cfg)] * 4
     with pytest.raises(ConfigError, match='corner_envs'):
         TrainConfig(out_dir='x', n_envs=4, corner_envs=4)
+
+
+@pytest.mark.parametrize('where', ['absolute', 'relative', 'symlink'])
+def test_resume_refuses_a_checkpoint_outside_the_run_folder(tmp_path, capsys, where):
+    """train_state.json is a file anyone can edit; the pickle-based zip it names must be ours."""
+    out = tmp_path / 'run'
+    (out / 'checkpoints').mkdir(parents=True)
+    outside = tmp_path / 'elsewhere'
+    outside.mkdir()
+    (outside / 'ppo_512.zip').write_bytes(b'not a checkpoint of this run')
+    (outside / 'vecnorm_512.json').write_text('{}')
+    if where == 'absolute':
+        ckpt = str(outside / 'ppo_512.zip')
+    elif where == 'relative':
+        ckpt = str(out / 'checkpoints' / '..' / '..' / 'elsewhere' / 'ppo_512.zip')
+    else:
+        (out / 'checkpoints' / 'ppo_512.zip').symlink_to(outside / 'ppo_512.zip')
+        ckpt = str(out / 'checkpoints' / 'ppo_512.zip')
+    (out / 'train_state.json').write_text(json.dumps({
+        'total_steps': 512, 'seed': 0, 'curriculum_steps': 512, 'steps': 512,
+        'last_checkpoint': ckpt, 'last_vecnorm': str(out / 'checkpoints' / 'vecnorm_512.json')}))
+    assert main(['train-hcn', '--smoke', '--resume', '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert 'last_checkpoint' in err and 'outside the run folder' in err and str(out) in err
+    assert 'Traceback' not in err
+    assert not (out / 'progress.csv').exists()  # refused before anything was trained

@@ -83,6 +83,9 @@ def _run_train(args) -> int:
         return 2
     try:
         train(cfg)
+    except ConfigError as exc:
+        print(f'train-hcn: {exc}', file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print('train-hcn: stopped; last checkpoint and policy_latest written', flush=True)
         return 130

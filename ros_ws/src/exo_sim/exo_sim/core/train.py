@@ -183,8 +183,46 @@ def _load_vecnorm_state(vecnorm, state: dict) -> None:
     vecnorm.ret_rms.count = state['ret_count']
 
 
+def read_train_state(state_path: Path) -> dict:
+    """Read a run's ``train_state.json`` for a resume, checked before anything is loaded.
+
+    The checkpoint zip is unpickled by ``PPO.load``, and the state file is plain text anyone
+    can edit, so ``last_checkpoint`` and ``last_vecnorm`` must name files inside the run
+    folder (the state file's folder) once ``..`` and symbolic links are resolved; relative
+    paths are taken from the working directory, as :func:`train` writes them.
+
+    :raises ConfigError: unreadable JSON, no ``total_steps``, a path field that is not a
+        string, or a path outside the run folder (the message names the file, the field, the
+        run folder and the path found).
+    """
+    try:
+        state = json.loads(state_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ConfigError(f'{state_path}: not readable JSON ({err})') from err
+    if not isinstance(state, dict) or not isinstance(state.get('total_steps'), int):
+        raise ConfigError(f'{state_path}: expected a JSON object with an integer '
+                          f"'total_steps', found {str(state)[:80]!r}")
+    run = state_path.parent.resolve()
+    for key in ('last_checkpoint', 'last_vecnorm'):
+        value = state.get(key)
+        if value is None:
+            continue
+        if not isinstance(value, str):
+            raise ConfigError(f"{state_path}: field '{key}' must be a path string, found "
+                              f'{value!r}')
+        if not Path(value).resolve().is_relative_to(run):
+            raise ConfigError(f"{state_path}: field '{key}' names {value!r}, outside the run "
+                              f'folder {run}; refusing to load it (a resume loads only '
+                              'checkpoints this run wrote)')
+    return state
+
+
 def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
-    """Run (or resume) training; returns a summary dict (also written to train_state.json)."""
+    """Run (or resume) training; returns a summary dict (also written to train_state.json).
+
+    :raises ConfigError: a resume whose ``train_state.json`` is unreadable or names files
+        outside the run folder (:func:`read_train_state`).
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -205,13 +243,13 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
             return env
         return _f
 
+    state_path = out / 'train_state.json'
+    state = read_train_state(state_path) if cfg.resume and state_path.is_file() else None
     venv = VecNormalize(DummyVecEnv([make(i) for i in range(cfg.n_envs)]), norm_obs=True,
                         norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
-    state_path = out / 'train_state.json'
     model = None
     curriculum_steps = cfg.curriculum_steps or cfg.total_steps
-    if cfg.resume and state_path.is_file():
-        state = json.loads(state_path.read_text())
+    if state is not None:
         curriculum_steps = cfg.curriculum_steps or int(state.get('curriculum_steps',
                                                                  state['total_steps']))
         last = state.get('last_checkpoint')
