@@ -6,18 +6,23 @@ appears. Log time of each message = the node clock at receipt (follows ``/clock`
 ``use_sim_time``). Lost messages are counted from publisher sequence-number gaps (see
 :mod:`exo_eval.core.recording`). Counts are published as JSON (std_msgs/String) on
 ``recorder/status`` every ``status_period_s`` and stored in the bag's custom_data. The bag is
-closed in ``finally`` on SIGINT (KeyboardInterrupt) and SIGTERM (ExternalShutdownException), so it
-is complete and readable; one summary line is printed at exit.
+written in segments of ``segment_s`` closed into complete files as it goes (see
+:mod:`exo_eval.core.recording`), so a recorder killed with SIGKILL loses only the open segment.
+It is closed in ``finally`` on SIGINT (KeyboardInterrupt) and SIGTERM
+(ExternalShutdownException), merged into one file, and one summary line is printed at exit.
+Settings are checked before the bag folder is created: a bad one (exit 2) leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import array
 import functools
 import importlib
 import json
 import sys
 
 import rclpy
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
@@ -26,8 +31,8 @@ from std_msgs.msg import String
 from exo_controller.core.discovery import apply_localhost_discovery_default
 from exo_controller.ros.node_main import ends_at_shutdown
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.node_config import RecorderConfig
-from exo_eval.core.recording import BagRecorder, RecordingError
+from exo_eval.core.node_config import ParameterError, RecorderConfig
+from exo_eval.core.recording import BagRecorder, DEFAULT_SEGMENT_S, RecordingError
 from exo_eval.ros.qos import adapted_qos, publish_qos
 
 DEFAULT_TOPICS = ['joint_states', 'biomech/joint_moments', 'exo/torque_command']
@@ -44,7 +49,38 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'queue_depth': (10000, 'Subscription queue depth; a full queue drops the oldest messages '
                            '(lost, counted).'),
     'status_period_s': (1.0, 'Period of the JSON counts on recorder/status, s (0 = off).'),
+    'segment_s': (DEFAULT_SEGMENT_S, 'The open part of the bag is closed into a complete MCAP '
+                                     'file this often, s (0 < segment_s <= 60): the most a '
+                                     'killed recorder loses. Larger values lose more.'),
+    'merge_on_close': (True, 'On a clean stop merge the segment files into one <bag>.mcap '
+                             '(false: keep the split bag).'),
 }
+#: Accepted Python types of each parameter's value and their name in error messages (an
+#: integer is accepted for a double: ROS users type `segment_s:=1`).
+_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    'out': ((str,), 'a string'), 'topics': ((list,), 'a list of topic names'),
+    'discovery_period_s': ((int, float), 'a number'), 'queue_depth': ((int,), 'an integer'),
+    'status_period_s': ((int, float), 'a number'), 'segment_s': ((int, float), 'a number'),
+    'merge_on_close': ((bool,), 'true or false')}
+
+
+def _value(node: Node, name: str) -> object:
+    """Parameter value checked against :data:`_TYPES`; ``[]`` (no element type in ROS) -> [].
+
+    :raises ParameterError: a value of another type (e.g. a string for a number).
+    """
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        value = None
+    allowed, what = _TYPES[name]
+    if value is None and list in allowed:  # `topics:=[]` arrives as "not set"
+        return []
+    if isinstance(value, (tuple, array.array)):
+        value = list(value)
+    if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
+        raise ParameterError(name, value, what)
+    return value
 
 
 def message_class(msgtype: str) -> type:
@@ -62,16 +98,25 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder_node', **kwargs)
         for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+            # dynamic typing: a wrong type is reported by _value as a ParameterError (exit 2)
+            # instead of an exception from rclpy, and `segment_s:=1` is accepted
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, dynamic_typing=True))
+        p = {name: _value(self, name) for name in PARAMETERS}
         self.config = RecorderConfig(
             out=str(p['out']), topics=tuple(p['topics']),
-            discovery_period_s=float(p['discovery_period_s']), queue_depth=int(p['queue_depth']),
+            discovery_period_s=float(p['discovery_period_s']), queue_depth=p['queue_depth'],
             status_period_s=float(p['status_period_s']))
-        self.recorder = BagRecorder(self.config.out)
+        segment_s = float(p['segment_s'])
+        if not 0 < segment_s <= 60:
+            raise ParameterError('segment_s', p['segment_s'], '0 < segment_s <= 60 s')
+        pending = {self._resolve(t): t for t in self.config.topics}
+        self.recorder = BagRecorder(self.config.out, segment_s=segment_s,
+                                    merge_on_close=p['merge_on_close'])
         try:  # from here on the bag exists: whatever interrupts the start closes it
-            self._pending = {self.resolve_topic_name(t): t for t in self.config.topics}
+            self._pending = pending
             self._skipped: set[str] = set()
+            self.create_timer(segment_s / 5, self.recorder.tick)
             self._discovery_timer = self.create_timer(self.config.discovery_period_s,
                                                       self._discover)
             self.status_pub = self.create_publisher(String, 'recorder/status', publish_qos(10))
@@ -81,6 +126,14 @@ class RecorderNode(Node):
         except BaseException:
             self.recorder.close()
             raise
+
+    def _resolve(self, topic: str) -> str:
+        """Fully qualified name of ``topic``. :raises ParameterError: not a valid topic name."""
+        try:
+            return self.resolve_topic_name(topic)
+        except RuntimeError as exc:  # rclpy's RCLError (a RuntimeError) names the rule broken
+            reason = str(exc).removeprefix('failed to resolve name: ').split(', at ')[0]
+            raise ParameterError('topics', topic, f'valid ROS topic names ({reason})') from None
 
     def _discover(self) -> None:
         for topic in list(self._pending):
