@@ -10,3 +10,5 @@ recorder_node:
     discovery_period_s: 0.1
     queue_depth: 10000
     status_period_s: 1.0
+    segment_s: 0.5
+    merge_on_close: true
