@@ -1,7 +1,8 @@
 """``exo-eval``: dataset conversion and offline evaluation (contract command names).
 
-Subcommands: ``convert gt24``, ``convert opensim`` (:mod:`exo_eval.cli_convert`) and
-``evaluate`` (:mod:`exo_eval.cli_evaluate`). Exit code 0 on success, 2 on bad input.
+Subcommands: ``convert gt24``, ``convert opensim``, ``convert ensemble``
+(:mod:`exo_eval.cli_convert`), ``evaluate`` (:mod:`exo_eval.cli_evaluate`) and ``transfer``
+(:mod:`exo_eval.cli_transfer`). Exit code 0 on success, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -12,12 +13,13 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the full ``exo-eval`` argument parser."""
-    from exo_eval import cli_convert, cli_evaluate
+    from exo_eval import cli_convert, cli_evaluate, cli_transfer
 
     parser = argparse.ArgumentParser(prog='exo-eval', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     cli_convert.add_parser(sub)
     cli_evaluate.add_parser(sub)
+    cli_transfer.add_parser(sub)
     return parser
 
 

@@ -1,8 +1,15 @@
 """Reader of OpenSim inverse-kinematics (.mot) and inverse-dynamics (.sto) results.
 
-File format: a header ending with a line ``endheader`` (``inDegrees=yes|no`` among its lines,
-required for the kinematics file), then one line of tab-separated column names starting with
-``time``, then whitespace-separated numbers. Both files may have any sampling rate; they are
+File format: a header ending with a line ``endheader``, then one line of tab-separated column
+names starting with ``time``, then whitespace-separated numbers. Angle units of the kinematics
+file (``angle_units``): ``auto`` takes the ``inDegrees=yes|no`` header line; a file without it but
+with an old SIMM motion header (``# SIMM Motion File Header`` or its ``datacolumns`` /
+``datarows`` / ``range`` lines) holds degrees, as SIMM motion files always did; any other file
+without ``inDegrees`` is refused unless ``deg`` or ``rad`` is given.
+
+Time spans (``time_span``): ``match`` (default) refuses IK and ID files whose spans differ by more
+than one sample period of the coarser file (a mismatched pair); ``overlap`` converts the span
+both cover (e.g. an ID run on part of the IK motion) and records the trimmed seconds. Both files may have any sampling rate; they are
 resampled (linearly, never across NaN) onto a common 100 Hz grid over the time span both cover.
 
 Columns used: IK ``hip_flexion_l/r``, ``knee_angle_l/r``; ID ``hip_flexion_l/r_moment``,
@@ -34,6 +41,10 @@ IK_COLUMNS: dict[str, str] = {'hip_flexion_l': 'hip_flexion_l', 'hip_flexion_r':
                               'knee_flexion_l': 'knee_angle_l', 'knee_flexion_r': 'knee_angle_r'}
 ID_COLUMNS: dict[str, str] = {j: c + '_moment' for j, c in IK_COLUMNS.items()}
 KNEE_SIGNS = ('auto', 'negative', 'positive')
+ANGLE_UNITS = ('auto', 'deg', 'rad')
+TIME_SPANS = ('match', 'overlap')
+#: Header keys written by SIMM motion files (always in degrees).
+SIMM_HEADER_KEYS = ('datacolumns', 'datarows', 'range')
 
 
 @dataclass
@@ -50,6 +61,7 @@ class StorageTable:
     header: dict[str, str]
     columns: list[str]
     data: np.ndarray
+    simm_header: bool = False
 
     def column(self, name: str) -> np.ndarray:
         """One column by name.
@@ -97,10 +109,15 @@ def read_storage(path: str | Path) -> StorageTable:
     except StopIteration:
         raise InputFileError(path, "no 'endheader' line: not an OpenSim storage file") from None
     header = {}
+    simm = False
     for line in lines[:end]:
         if '=' in line:
             key, _, value = line.partition('=')
             header[key.strip().lower()] = value.strip()
+        else:
+            words = line.strip().lower().split()
+            simm |= 'simm motion file header' in line.lower() or \
+                bool(words and words[0] in SIMM_HEADER_KEYS)
     body = [line for line in lines[end + 1:] if line.strip()]
     if not body:
         raise InputFileError(path, 'no column header after endheader', column='time')
@@ -124,7 +141,7 @@ def read_storage(path: str | Path) -> StorageTable:
     data = np.array(rows, dtype=float)
     if np.any(~np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
         raise InputFileError(path, 'time is not strictly increasing', column='time')
-    return StorageTable(path, header, columns, data)
+    return StorageTable(path, header, columns, data, simm_header=simm)
 
 
 def parse_condition(condition: str) -> tuple[float | None, float]:
@@ -153,9 +170,23 @@ def detect_knee_flexion_sign(knee_angle: np.ndarray) -> str:
     return 'negative' if abs(finite.min()) > abs(finite.max()) else 'positive'
 
 
+def _angle_units(ik: StorageTable, option: str) -> tuple[bool, str]:
+    """(angles in degrees?, where that came from) for the IK table (module docstring)."""
+    if option != 'auto':
+        return option == 'deg', f'given ({option})'
+    if ik.in_degrees is not None:
+        return ik.in_degrees, 'inDegrees header'
+    if ik.simm_header:
+        return True, 'SIMM motion header (SIMM motion files hold degrees)'
+    raise InputFileError(ik.path, 'header lacks inDegrees: units of the angles unknown (give '
+                                  'the angle units: deg or rad)', column='inDegrees',
+                         expected='inDegrees=yes or inDegrees=no', found='absent')
+
+
 def read_opensim_trial(ik_path: str | Path, id_path: str | Path, mass_kg: float,
                        subject: str | None = None, condition: str = 'level_1.2',
-                       knee_flexion_sign: str = 'auto') -> Trial:
+                       knee_flexion_sign: str = 'auto', angle_units: str = 'auto',
+                       time_span: str = 'match') -> Trial:
     """Convert an IK (.mot) + ID (.sto) pair into a 100 Hz :class:`Trial`.
 
     :param mass_kg: subject mass; ID moments in N*m are divided by it.
@@ -163,10 +194,12 @@ def read_opensim_trial(ik_path: str | Path, id_path: str | Path, mass_kg: float,
     :param condition: contract condition label; speed and slope are parsed from it.
     :param knee_flexion_sign: ``auto``, ``negative`` (gait2392: knee_angle < 0 in flexion) or
         ``positive`` (Rajagopal 2015).
-    :raises InputFileError: missing or invalid ``inDegrees`` header in the IK file, missing
-        columns, time spans that do not match (start or end differ by more than one sample
-        period of the coarser file), empty files.
-    :raises ValueError: bad mass, condition or knee sign option.
+    :param angle_units: ``auto``, ``deg`` or ``rad`` for the IK angles (module docstring).
+    :param time_span: ``match`` or ``overlap`` (module docstring).
+    :raises InputFileError: invalid ``inDegrees`` header, or none and no SIMM header with
+        ``angle_units='auto'``; missing columns; time spans that do not match (``match``) or
+        do not overlap by two 100 Hz samples; empty files.
+    :raises ValueError: bad mass, condition, knee sign, angle units or time span option.
     """
     ik_path, id_path = Path(ik_path), Path(id_path)
     if not (np.isfinite(mass_kg) and mass_kg > 0):
@@ -174,18 +207,19 @@ def read_opensim_trial(ik_path: str | Path, id_path: str | Path, mass_kg: float,
     if knee_flexion_sign not in KNEE_SIGNS:
         raise ValueError(f'knee flexion sign must be one of {KNEE_SIGNS}, not '
                          f'{knee_flexion_sign!r}')
+    if angle_units not in ANGLE_UNITS:
+        raise ValueError(f'angle units must be one of {ANGLE_UNITS}, not {angle_units!r}')
+    if time_span not in TIME_SPANS:
+        raise ValueError(f'time span must be one of {TIME_SPANS}, not {time_span!r}')
     speed_mps, slope_deg = parse_condition(condition)
     ik = read_storage(ik_path)
     idt = read_storage(id_path)
-    in_degrees = ik.in_degrees
-    if in_degrees is None:
-        raise InputFileError(ik_path, 'header lacks inDegrees: units of the angles unknown',
-                             column='inDegrees', expected='inDegrees=yes or inDegrees=no',
-                             found='absent')
+    in_degrees, units_source = _angle_units(ik, angle_units)
     ik_t, id_t = ik.column('time'), idt.column('time')
     tol = max(np.median(np.diff(ik_t)), np.median(np.diff(id_t))) + 1e-9
-    if abs(ik_t[0] - id_t[0]) > tol or abs(ik_t[-1] - id_t[-1]) > tol:
-        raise InputFileError(id_path, 'time column does not match the IK file', column='time',
+    if time_span == 'match' and (abs(ik_t[0] - id_t[0]) > tol or abs(ik_t[-1] - id_t[-1]) > tol):
+        raise InputFileError(id_path, 'time column does not match the IK file (convert the '
+                                      'span both cover with time_span overlap)', column='time',
                              expected=f'{ik_t[0]:g}-{ik_t[-1]:g} s ({ik_path.name})',
                              found=f'{id_t[0]:g}-{id_t[-1]:g} s')
     start, end = max(ik_t[0], id_t[0]), min(ik_t[-1], id_t[-1])
@@ -214,6 +248,10 @@ def read_opensim_trial(ik_path: str | Path, id_path: str | Path, mass_kg: float,
         'source_files': {'ik': ik_path.name, 'id': id_path.name},
         'source_rate_hz': {'ik': round(ik_rate, 6), 'id': round(id_rate, 6)},
         'source_units': {'angle': 'deg' if in_degrees else 'rad', 'moment': 'N*m'},
+        'angle_units_source': units_source,
+        'time_span': time_span,
+        'trimmed_s': {'ik': round(float((start - ik_t[0]) + (ik_t[-1] - end)), 6),
+                      'id': round(float((start - id_t[0]) + (id_t[-1] - end)), 6)},
         'source_time_offset_s': float(start),
         'resampling': 'linear onto 100 Hz over the common time span, no interpolation across '
                       'NaN',
