@@ -29,5 +29,25 @@ if ! command -v ros2 >/dev/null 2>&1; then
 fi
 # Safe default: discovery stays on this machine unless the user opts out.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# LOCALHOST only limits where Fast DDS looks for peers; its sockets still listen on every
+# interface. This profile binds the transports to loopback and shared memory as well
+# (docs/security.md). A profile of the user's own is never replaced; with another range an
+# earlier source's profile is taken back.
+_exo_profile="$_exo_root/config/fastdds_localhost.xml"
+if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = "LOCALHOST" ]; then
+  if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]; then
+    # Fast DDS 2.x reads the first name, 3.x the second
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$_exo_profile"
+    export FASTDDS_DEFAULT_PROFILES_FILE="$_exo_profile"
+  fi
+else
+  if [ "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" = "$_exo_profile" ]; then
+    unset FASTRTPS_DEFAULT_PROFILES_FILE
+  fi
+  if [ "${FASTDDS_DEFAULT_PROFILES_FILE:-}" = "$_exo_profile" ]; then
+    unset FASTDDS_DEFAULT_PROFILES_FILE
+  fi
+fi
+unset _exo_profile
 export EXO_REPO_ROOT="$_exo_root"
 unset _exo_root
