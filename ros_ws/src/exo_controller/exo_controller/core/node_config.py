@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 from exo_controller.core.controller import ControllerConfig
 from exo_controller.core.errors import ConfigError
@@ -38,7 +39,7 @@ class EcnNodeConfig:
     def __post_init__(self) -> None:
         if not self.model:
             raise ConfigError('model', self.model, 'a model folder or a name under models/')
-        if not 1.0 <= self.rate_hz <= 1000.0:
+        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 1000.0):
             raise ConfigError('rate_hz', self.rate_hz, '1 <= rate_hz <= 1000 Hz')
         if self.trigger not in TRIGGERS:
             raise ConfigError('trigger', self.trigger, f'one of {list(TRIGGERS)}')
@@ -49,3 +50,25 @@ class EcnNodeConfig:
             raise ConfigError('joint_names', list(names),
                               f'{len(JOINT_NAMES)} distinct names, the device names of '
                               f'{list(JOINT_NAMES)} in that order')
+
+
+def ecn_node_config(p: dict) -> EcnNodeConfig:
+    """Build the validated config from type-checked parameter values (name -> value).
+
+    ``slew_rate_nm_s`` 0 turns the limit off; a negative or non-finite value is refused (it
+    would otherwise turn the limit off without a word).
+
+    :raises ConfigError: a value out of its range, naming the parameter.
+    """
+    slew = float(p['slew_rate_nm_s'])
+    if not (math.isfinite(slew) and slew >= 0):
+        raise ConfigError('slew_rate_nm_s', slew, '>= 0 N*m/s (0 = no slew limit)')
+    controller = ControllerConfig(
+        delay_s=float(p['delay_s']), output_delay_s=float(p['output_delay_s']),
+        max_torque_nm=float(p['max_torque_nm']), watchdog_s=float(p['watchdog_s']),
+        slew_rate_nm_s=slew if slew > 0 else None, max_gap_s=float(p['max_gap_s']))
+    return EcnNodeConfig(
+        model=str(p['model']), models_dir=str(p['models_dir']), rate_hz=float(p['rate_hz']),
+        trigger=str(p['trigger']), joint_names=tuple(p['joint_names']),
+        commands_topic=str(p['commands_topic']), sensor_qos=str(p['sensor_qos']),
+        controller=controller)

@@ -11,22 +11,24 @@ ros2_control's forward_command_controller. All control logic is in
 from __future__ import annotations
 
 import sys
+import time
 
+import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 import torch
 
-from exo_controller.core.controller import (ControllerConfig, EcnController, JointSample,
-                                            Status, TorqueCommand)
-from exo_controller.core.errors import ExoControllerError
-from exo_controller.core.features import JOINT_NAMES
+from exo_controller.core.controller import EcnController, JointSample, Status, TorqueCommand
+from exo_controller.core.errors import ConfigError, ExoControllerError
+from exo_controller.core.features import JOINT_NAMES, N_JOINTS
 from exo_controller.core.joint_map import JointMapper
 from exo_controller.core.model_io import load_model
-from exo_controller.core.node_config import EcnNodeConfig
+from exo_controller.core.node_config import ecn_node_config, EcnNodeConfig
+from exo_controller.core.problem_log import held_back_note, ProblemLog
 from exo_controller.ros.node_main import run_node
+from exo_controller.ros.parameters import declare_and_read
 
 #: name -> (default, description). One place for every parameter (README table source).
 PARAMETERS: dict[str, tuple[object, str]] = {
@@ -44,8 +46,10 @@ PARAMETERS: dict[str, tuple[object, str]] = {
                                        'knee_flexion_l, knee_flexion_r, in that order. '
                                        'Wrong names give zero torque and a warning.'),
     'max_torque_nm': (50.0, 'Clamp and scale of the output, N*m.'),
-    'watchdog_s': (0.1, 'Input age after which the command is zero, s.'),
-    'slew_rate_nm_s': (0.0, 'Max torque change rate, N*m/s (0 = off).'),
+    'watchdog_s': (0.1, 'The command is zero at the latest this long after the newest fresh '
+                        'sample (one that advances the 100 Hz history), s, in both trigger '
+                        'modes; repeated or old stamps do not count.'),
+    'slew_rate_nm_s': (0.0, 'Max torque change rate, N*m/s (0 = off; negative refused).'),
     'max_gap_s': (0.05, 'Longest input gap bridged by the history; longer gaps restart it.'),
     'commands_topic': ('', "Float64MultiArray topic for forward_command_controller "
                            "('' = off), e.g. exo_controller/commands."),
@@ -61,8 +65,6 @@ class EcnNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('ecn_node', **node_kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
         self.config = self._read_config()
         model = load_model(self.config.model, self.config.models_dir or None)
         self.controller = EcnController(model.numpy_net, self.config.controller)
@@ -79,29 +81,22 @@ class EcnNode(Node):
                                                    self.config.commands_topic, 1000)
                              if self.config.commands_topic else None)
         self._last_status: Status | None = None
-        self._warned_names: set[tuple[str, ...]] = set()
+        self._problems = ProblemLog()
         self._stale_published = False
+        self._fresh_ns: int | None = None
         if self.config.trigger == 'timer':
             self.create_timer(1.0 / self.config.rate_hz, self._on_timer)
         else:
-            self.create_timer(self.config.controller.watchdog_s / 2.0, self._on_watchdog)
+            # restarted by every fresh sample, so it fires watchdog_s after the newest one
+            self._watchdog = self.create_timer(self.config.controller.watchdog_s,
+                                               self._on_watchdog)
         self.get_logger().info(
             f"model '{model.name}' from {model.path}, trigger={self.config.trigger}, "
             f'rate={self.config.rate_hz} Hz, delay_s={self.config.controller.delay_s}, '
             f'max_torque={self.config.controller.max_torque_nm} N*m')
 
     def _read_config(self) -> EcnNodeConfig:
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
-        slew = float(p['slew_rate_nm_s'])
-        controller = ControllerConfig(
-            delay_s=float(p['delay_s']), output_delay_s=float(p['output_delay_s']),
-            max_torque_nm=float(p['max_torque_nm']), watchdog_s=float(p['watchdog_s']),
-            slew_rate_nm_s=slew if slew > 0 else None, max_gap_s=float(p['max_gap_s']))
-        return EcnNodeConfig(
-            model=str(p['model']), models_dir=str(p['models_dir']), rate_hz=float(p['rate_hz']),
-            trigger=str(p['trigger']), joint_names=tuple(p['joint_names']),
-            commands_topic=str(p['commands_topic']), sensor_qos=str(p['sensor_qos']),
-            controller=controller)
+        return ecn_node_config(declare_and_read(self, PARAMETERS, ConfigError))
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -111,29 +106,38 @@ class EcnNode(Node):
         angle = self.mapper.select(msg.name, msg.position)
         velocity = self.mapper.select(msg.name, msg.velocity)
         if angle is None or velocity is None:
-            self._warn_missing(msg)
+            self._warn_unmappable(msg)
             self.controller.history.reset()
             if self.config.trigger == 'message':
-                self._publish(TorqueCommand(stamp_ns, 0.0 * self.controller.raw_command(),
-                                            Status.BAD_INPUT))
+                self._publish(TorqueCommand(stamp_ns, np.zeros(N_JOINTS), Status.BAD_INPUT))
             return
         sample = JointSample(stamp_ns, angle, velocity)
         if self.config.trigger == 'message':
-            self._publish(self.controller.step(sample, self._now_ns()))
+            command = self.controller.step(sample, self._now_ns())
+            self._restart_watchdog_if_fresh()
+            self._stale_published = command.status is Status.STALE
+            self._publish(command)
         else:
-            self._report(self.controller.push(sample, self._now_ns()))
+            # the timer reports every published status; a repeated stamp (dropped sample) is
+            # no news and must not be logged as 'input ok' between two stale commands
+            if self.controller.push(sample, self._now_ns()) is Status.BAD_INPUT:
+                self._report(Status.BAD_INPUT)
+
+    def _restart_watchdog_if_fresh(self) -> None:
+        fresh_ns = self.controller.last_fresh_received_ns
+        if fresh_ns != self._fresh_ns:
+            self._fresh_ns = fresh_ns
+            self._stale_published = False
+            self._watchdog.reset()
 
     def _on_timer(self) -> None:
         self._publish(self.controller.command_at(self._now_ns()))
 
     def _on_watchdog(self) -> None:
         command = self.controller.command_at(self._now_ns())
-        if command.status is Status.STALE:
-            if not self._stale_published:
-                self._publish(command)
-                self._stale_published = True
-        else:
-            self._stale_published = False
+        if command.status is Status.STALE and not self._stale_published:
+            self._publish(command)
+            self._stale_published = True
 
     def _publish(self, command: TorqueCommand) -> None:
         msg = JointState()
@@ -155,18 +159,16 @@ class EcnNode(Node):
             self.get_logger().info('input ok: ECN torque active')
         self._last_status = status
 
-    def _warn_missing(self, msg: JointState) -> None:
-        key = (tuple(msg.name), len(msg.position), len(msg.velocity))
-        if key in self._warned_names:
+    def _warn_unmappable(self, msg: JointState) -> None:
+        found = self.mapper.problem(msg.name, 'joint_states', positions=len(msg.position),
+                                    velocities=len(msg.velocity))
+        if found is None:
             return
-        self._warned_names.add(key)
-        missing = self.mapper.missing(msg.name)
-        if missing:
-            problem = f'joint_states lacks {missing} (has {list(msg.name)})'
-        else:
-            problem = (f'joint_states has {len(msg.name)} names but {len(msg.position)} '
-                       f'positions and {len(msg.velocity)} velocities')
-        self.get_logger().warning(f'{problem}: zero torque until complete samples arrive')
+        key, problem = found
+        held_back = self._problems.report(key, time.monotonic())
+        if held_back is not None:
+            self.get_logger().warning(f'{problem}: zero torque until complete samples arrive'
+                                      + held_back_note(held_back))
 
 
 def main(args: list[str] | None = None) -> int:

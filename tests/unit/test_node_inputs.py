@@ -1,0 +1,100 @@
+"""Pure helpers of the nodes' inputs: parameter types, joint-name mapping, problem logging."""
+
+import math
+
+import numpy as np
+import pytest
+
+from exo_controller.core.errors import ConfigError
+from exo_controller.core.features import JOINT_NAMES
+from exo_controller.core.joint_map import JointMapper
+from exo_controller.core.node_config import ecn_node_config
+from exo_controller.core.parameters import coerce_parameter, unknown_parameter_warnings
+from exo_controller.core.problem_log import ProblemLog
+from exo_controller.ros.ecn_node import PARAMETERS as ECN_PARAMETERS
+
+
+@pytest.mark.parametrize('value, default, expected', [
+    (100, 100.0, 100.0), (1, 1.2, 1.0), (2.5, 1.0, 2.5), (True, False, True), (3, 0, 3),
+    ('x', '', 'x'), (['a', 'b'], ['c'], ['a', 'b']), ((), ['c'], []),
+])
+def test_coerce_accepts_ints_for_doubles(value, default, expected):
+    got = coerce_parameter('p', value, default, ConfigError)
+    assert got == expected and type(got) is type(expected)
+
+
+@pytest.mark.parametrize('value, default, words', [
+    (True, 1.0, 'a number'), ('fast', 1.0, 'a number'), (1.5, 0, 'an integer'),
+    (1, True, 'true or false'), (3, '', 'a string'), ([1, 2], ['a'], 'list of strings'),
+])
+def test_coerce_refuses_other_types_naming_the_parameter(value, default, words):
+    with pytest.raises(ConfigError, match=f"'p'.*{words}"):
+        coerce_parameter('p', value, default, ConfigError)
+
+
+def test_unknown_parameters_are_named_with_a_hint():
+    lines = unknown_parameter_warnings('ecn_node', ['watchdg_s', 'rate_hz', 'zzz'],
+                                       ['watchdog_s', 'rate_hz'])
+    assert lines == ["parameter 'watchdg_s' is not a parameter of ecn_node, ignored; did you "
+                     "mean 'watchdog_s'?",
+                     "parameter 'zzz' is not a parameter of ecn_node, ignored"]
+
+
+def _ecn_params(**changes):
+    return {**{name: default for name, (default, _) in ECN_PARAMETERS.items()}, **changes}
+
+
+@pytest.mark.parametrize('slew', [-1.0, math.nan, math.inf])
+def test_negative_or_non_finite_slew_rate_is_refused(slew):
+    with pytest.raises(ConfigError, match="'slew_rate_nm_s'.*>= 0"):
+        ecn_node_config(_ecn_params(slew_rate_nm_s=slew))
+
+
+def test_zero_slew_rate_turns_the_limit_off():
+    assert ecn_node_config(_ecn_params(slew_rate_nm_s=0.0)).controller.slew_rate_nm_s is None
+    assert ecn_node_config(_ecn_params(slew_rate_nm_s=20.0)).controller.slew_rate_nm_s == 20.0
+
+
+def test_joint_mapper_rejects_duplicate_names():
+    mapper = JointMapper()
+    names = list(JOINT_NAMES) + ['knee_flexion_r']
+    assert mapper.select(names, [1.0, 2.0, 3.0, 4.0, 5.0]) is None
+    key, text = mapper.problem(names, 'joint_states', positions=5, velocities=5)
+    assert key == ('duplicate', ('knee_flexion_r',))
+    assert "['knee_flexion_r'] more than once" in text
+    # an unrelated name twice is malformed too
+    assert mapper.select(list(JOINT_NAMES) + ['a', 'a'], [0.0] * 6) is None
+    assert mapper.problem(JOINT_NAMES, 'joint_states', positions=4, velocities=4) is None
+
+
+def test_joint_mapper_problem_kinds_and_short_text():
+    mapper = JointMapper()
+    key, text = mapper.problem(JOINT_NAMES[:3], 'joint_states', positions=3, velocities=3)
+    assert key == ('missing', ('knee_flexion_r',)) and 'lacks' in text
+    key, text = mapper.problem(JOINT_NAMES, 'joint_states', positions=4, velocities=2)
+    assert key == ('lengths', 4, 4, 2) and '4 positions and 2 velocities' in text
+    many = [f'j{k}' for k in range(1000)]
+    assert len(mapper.problem(many, 'joint_states', positions=0, velocities=0)[1]) < 300
+
+
+def test_joint_mapper_cache_is_bounded():
+    mapper = JointMapper(max_cached=16)
+    for k in range(5000):
+        names = [f'extra_{k}'] + list(JOINT_NAMES)
+        np.testing.assert_array_equal(mapper.select(names, [9.0, 1.0, 2.0, 3.0, 4.0]),
+                                      [1.0, 2.0, 3.0, 4.0])
+    assert len(mapper._cache) == 16
+
+
+def test_problem_log_once_per_problem_and_rate_limited():
+    log = ProblemLog(max_problems=4, min_interval_s=1.0)
+    assert log.report('a', 0.0) == 0
+    assert log.report('a', 5.0) is None           # the same problem: logged once
+    assert log.report('b', 5.5) == 0
+    logged = [log.report(('new', k), 5.5 + k * 0.0009) for k in range(1, 1001)]
+    assert logged.count(None) == 1000              # a flood of new problems within 1 s
+    assert log.report('c', 6.6) == 1000            # the next line says how many were held back
+    assert len(log) == 3
+    for k in range(100):                           # memory stays bounded
+        log.report(('more', k), 10.0 + 2 * k)
+    assert len(log) == 4
