@@ -9,32 +9,8 @@ from exo_eval.cli import main
 from exo_eval.core import ensemble_table as et
 from exo_eval.core.bags import read_trial
 from exo_eval.core.errors import InputFileError
+from fixtures.ensemble_files import STRIDE_S, write_table as _write_table
 from helpers.dev_data import dev_data_root
-
-STRIDE_S = 1.1
-
-
-def _write_table(path, *, stride_s=STRIDE_S, power=True, hip_scale=1.0, n=51):
-    """A smooth synthetic stride; moments extensor-positive, power = M_flex * omega."""
-    pct = np.linspace(0, 100, n)
-    ph = pct / 100
-    hip = 15 + 20 * np.cos(2 * np.pi * ph)
-    knee = 30 - 28 * np.cos(2 * np.pi * ph + 0.5)
-    m_ext = {'hip': 0.5 * np.sin(2 * np.pi * ph + 0.2), 'knee': 0.3 * np.cos(4 * np.pi * ph)}
-    ang = {'hip': hip * hip_scale, 'knee': knee}
-    cols = ['percent_stride']
-    data = [pct]
-    for j in ('hip', 'knee'):
-        omega = np.gradient(np.deg2rad(ang[j]), ph) / stride_s
-        cols += [f'angle_deg_{j}_mean', f'moment_nm_per_kg_{j}_mean']
-        data += [ang[j], m_ext[j]]
-        if power:
-            cols.append(f'power_w_per_kg_{j}_mean')
-            data.append(-m_ext[j] * omega)
-    rows = [','.join(cols)] + [','.join(f'{v:.6f}' for v in r) for r in np.column_stack(data)]
-    path.write_text('\n'.join(rows) + '\n')
-    return path
-
 
 def test_signs_units_and_stride_time_from_power(tmp_path):
     table = et.read_ensemble_table(_write_table(tmp_path / 'w.csv'))

@@ -1,8 +1,9 @@
 """``exo-eval``: dataset conversion and offline evaluation (contract command names).
 
 Subcommands: ``convert gt24``, ``convert opensim``, ``convert ensemble``
-(:mod:`exo_eval.cli_convert`), ``evaluate`` (:mod:`exo_eval.cli_evaluate`) and ``transfer``
-(:mod:`exo_eval.cli_transfer`). Exit code 0 on success, 2 on bad input.
+(:mod:`exo_eval.cli_convert`), ``evaluate`` (:mod:`exo_eval.cli_evaluate`), ``transfer``
+(:mod:`exo_eval.cli_transfer`) and ``gait-check`` (:mod:`exo_eval.cli_gait_check`). Exit code 0
+on success, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the full ``exo-eval`` argument parser."""
-    from exo_eval import cli_convert, cli_evaluate, cli_transfer
+    from exo_eval import cli_convert, cli_evaluate, cli_gait_check, cli_transfer
 
     parser = argparse.ArgumentParser(prog='exo-eval', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     cli_convert.add_parser(sub)
     cli_evaluate.add_parser(sub)
     cli_transfer.add_parser(sub)
+    cli_gait_check.add_parser(sub)
     return parser
 
 
