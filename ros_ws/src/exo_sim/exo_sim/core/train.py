@@ -1,6 +1,7 @@
 """PPO training of the human control policy (stable-baselines3) with a staged curriculum.
 
-One process, ``n_envs`` environments in a DummyVecEnv, torch on one thread. Output folder:
+``n_envs`` environments in a DummyVecEnv (``workers`` 1) or in ``workers`` processes or Ray
+actors (:mod:`exo_sim.core.vec_env`, same results), torch on one thread. Output folder:
 
 | file | content |
 |---|---|
@@ -48,6 +49,7 @@ import numpy as np
 
 from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, REWARD_VERSION, TaskRanges
 from exo_sim.core.errors import ConfigError
+from exo_sim.core.parallel import check_ray_address, check_workers
 from exo_sim.core.policy import save_policy, WalkPolicy
 from exo_sim.core.speed_regulator import SpeedRegulatorConfig
 
@@ -98,8 +100,15 @@ class TrainConfig:
     late_slopes_deg: tuple[float, ...] | None = None
     #: environments (the last ones) that draw from CORNER_RANGES beyond the curriculum
     corner_envs: int = 0
+    #: processes (or Ray actors) stepping the environments, at most n_envs are used; the
+    #: trained weights do not depend on it (exo_sim.core.vec_env)
+    workers: int = 1
+    #: Ray cluster of the environment actors ('local', 'auto' or HOST:PORT), None = no Ray
+    ray_address: str | None = None
 
     def __post_init__(self) -> None:
+        check_workers(self.workers)
+        check_ray_address(self.ray_address)
         if not 0 <= self.corner_envs < self.n_envs:
             raise ConfigError(f'corner_envs must be in [0, n_envs - 1] = [0, {self.n_envs - 1}]'
                               f', got {self.corner_envs}')
@@ -226,7 +235,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize
+    from exo_sim.core.vec_env import make_vec_env
 
     torch.set_num_threads(1)
     out = Path(cfg.out_dir)
@@ -245,7 +255,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
 
     state_path = out / 'train_state.json'
     state = read_train_state(state_path) if cfg.resume and state_path.is_file() else None
-    venv = VecNormalize(DummyVecEnv([make(i) for i in range(cfg.n_envs)]), norm_obs=True,
+    venv = VecNormalize(make_vec_env([make(i) for i in range(cfg.n_envs)], workers=cfg.workers,
+                                     ray_address=cfg.ray_address), norm_obs=True,
                         norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
     model = None
     curriculum_steps = cfg.curriculum_steps or cfg.total_steps
@@ -365,6 +376,7 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
     finally:
         last = checkpoint()
         log_file.close()
+        venv.close()
     wall = time.time() - t0
     summary = {'steps': int(model.num_timesteps), 'wall_s': round(wall, 1),
                'last_checkpoint': str(last), 'policy': str(out / 'policy_latest')}
