@@ -177,6 +177,11 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
 @pytest.mark.parametrize('params, words', [
     ({'policy': '/no/such/policy'}, ['/no/such/policy']),
     ({'publish_clock': 'maybe'}, ['publish_clock', 'maybe']),
+    ({'seed': -1}, ["'seed'", '0 <= seed', '-1']),
+    ({'slope_deg': '.nan'}, ["'slope_deg'", 'finite', 'nan']),
+    ({'actuation_delay_s': 1e6}, ["'actuation_delay_s'", '<= 1.0 s', '1000000.0']),
+    ({'speed_mps': 'fast'}, ["'speed_mps'", 'a number', 'fast']),
+    ({'seed': 1.5}, ["'seed'", 'an integer']),
 ])
 def test_bad_setting_exits_2_and_says_why(tmp_path, ros_domain, params, words):
     sim = NodeProcess('exo_sim', 'sim_node', env=ros_env(ros_domain),
@@ -222,3 +227,41 @@ def test_real_time_factor_publishes_clock(tmp_path, ros_domain, rclpy_init):
     wall_rate = (len(joints) - 1) / (joints[-1] - joints[0])
     assert wall_rate > 150.0  # 2 x 100 Hz of simulated time, statistical
     assert sim_span == pytest.approx(2.0 * 3.0, rel=0.2)
+
+
+def _publish_commands(node, pub, names, efforts, count):
+    for _ in range(count):
+        pub.publish(JointState(name=names, effort=efforts))
+        rclpy.spin_once(node, timeout_sec=0.01)
+
+
+def test_integer_settings_run_and_bad_commands_are_logged_per_problem(tmp_path, ros_domain,
+                                                                        rclpy_init):
+    node = rclpy.create_node('command_probe')
+    pub = node.create_publisher(JointState, 'exo/torque_command',
+                                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    # integers for double parameters, as ROS users type them; a misspelt one is named
+    sim = NodeProcess('exo_sim', 'sim_node', env=ros_env(ros_domain),
+                      log_path=tmp_path / 'sim_node.log',
+                      params={'speed_mps': 1, 'real_time_factor': 1, 'policy': 'none',
+                              'sped_mps': 2.0})
+    joints = ['hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_r']
+    problems = [(joints[:3], [1.0] * 3, 'missing joints'),
+                (joints + ['knee_flexion_r'], [1.0] * 5, 'more than once'),
+                (joints, [1.0, float('nan'), 1.0, 1.0], 'non-finite')]
+    try:
+        wait_until(lambda: node.count_subscribers('exo/torque_command') >= 1, 60,
+                   spin=lambda: rclpy.spin_once(node, timeout_sec=0.05), what='sim_node')
+        assert 'speed 1.0 m/s' in sim.output(), sim.output()
+        for names, efforts, _ in problems:
+            _publish_commands(node, pub, names, efforts, 30)
+            time.sleep(1.1)  # the log takes at most one line per second
+        wait_until(lambda: problems[-1][2] in sim.output(), 10, what='the last problem logged')
+    finally:
+        code = sim.stop(signal.SIGINT)
+        node.destroy_node()
+    out = sim.output()
+    assert code == 0, out
+    for _, _, words in problems:
+        assert out.count(words) == 1, out  # each distinct problem once, 30 commands each
+    assert "'sped_mps' is not a parameter of sim_node" in out and "'speed_mps'?" in out

@@ -43,6 +43,9 @@ def test_parameters_declared_with_descriptions(rclpy_init, model_dir):
     ({'delay_s': -0.1}, ConfigError, "'delay_s'"),
     ({'joint_names': ['a', 'b']}, ConfigError, "'joint_names'"),
     ({'model': '/nonexistent/model'}, ModelError, '/nonexistent/model'),
+    ({'slew_rate_nm_s': -1.0}, ConfigError, "'slew_rate_nm_s'.*>= 0"),
+    ({'rate_hz': 'fast'}, ConfigError, "'rate_hz'.*a number, not str"),
+    ({'trigger': 3}, ConfigError, "'trigger'.*a string, not int"),
 ])
 def test_bad_parameters_refuse_to_start(rclpy_init, model_dir, params, error, text):
     with pytest.raises(error, match=text):
@@ -116,3 +119,14 @@ def test_use_sim_time_drives_clock_and_watchdog(rclpy_init, model_dir):
     # the watchdog ran on simulated time and stamped its zero with the simulated clock
     assert got[0].header.stamp.sec == 1000
     assert not any(got[0].effort)
+
+
+def test_integers_for_double_parameters_are_accepted(rclpy_init, model_dir):
+    node = make_node(model=str(model_dir), rate_hz=100, watchdog_s=1, slew_rate_nm_s=20,
+                     max_torque_nm=30)
+    try:
+        assert node.config.rate_hz == 100.0 and node.config.controller.watchdog_s == 1.0
+        assert node.config.controller.slew_rate_nm_s == 20.0
+        assert node.config.controller.max_torque_nm == 30.0
+    finally:
+        node.destroy_node()

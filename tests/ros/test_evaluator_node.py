@@ -184,3 +184,14 @@ def test_bad_joint_names_refused(setup):
         EvaluatorNode(parameter_overrides=[
             Parameter('out_dir', value=str(tmp / 'out')),
             Parameter('joint_names', value=['a', 'a', 'b', 'c'])])
+
+
+def test_integer_for_a_double_parameter_is_accepted(setup):
+    _, _, tmp = setup
+    node = EvaluatorNode(parameter_overrides=[Parameter('out_dir', value=str(tmp / 'out')),
+                                              Parameter('delay_s', value=0),
+                                              Parameter('drain_s', value=2)])
+    try:
+        assert node.config.delay_s == 0.0 and node.config.drain_s == 2.0
+    finally:
+        node.destroy_node()

@@ -181,3 +181,32 @@ def test_use_sim_time_node_follows_the_bag_clock(rclpy_init, trial_bag):
     spin_replay(bag, follower, advanced, rate=5.0, publish_clock=True)
     assert bag_stamps[len(bag_stamps) // 2] <= seen[-1] <= bag_stamps[-1]  # bag time, not wall
     assert np.all(np.diff(seen) >= 0)
+
+
+def test_integer_rate_is_accepted(rclpy_init, trial_bag):
+    """rate:=5 arrives as an integer parameter: it is a real-time factor like 5.0."""
+    trial, bag = trial_bag
+    listener, _, _ = run_replay(bag, rate=5, start_delay_s=0)
+    assert len(listener.js) == len(trial.time_s)
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('rate', 1e-9, '0.01 <= rate <= 1000'), ('rate', float('nan'), '0.01 <= rate'),
+    ('rate', 'fast', 'a number, not str'), ('start_delay_s', -1.0, '0 <= start_delay_s'),
+    ('wait_for_subscribers', -2, '0 <= n'), ('loop', 1, 'true or false'),
+])
+def test_bad_parameters_are_refused_naming_them(rclpy_init, trial_bag, name, value, words):
+    from exo_eval.core.node_config import ParameterError
+    _, bag = trial_bag
+    with pytest.raises(ParameterError, match=f"'{name}'.*{words}"):
+        ReplayNode(parameter_overrides=[Parameter('bag', value=str(bag)),
+                                        Parameter(name, value=value)])
+
+
+def test_one_sample_bag_is_refused_naming_it(rclpy_init, tmp_path, monkeypatch):
+    import exo_eval.core.bags as bags
+    # the project's writer refuses such a bag; another writer (or a hand edit) may not
+    monkeypatch.setattr(bags, '_validate_for_writing', lambda trial: None)
+    bag = write_trial(synthetic_trial(duration_s=0.01, seed=1), tmp_path / 'one_sample')
+    with pytest.raises(InputFileError, match='one_sample.*too few samples.*>= 2 samples.*1'):
+        ReplayNode(parameter_overrides=[Parameter('bag', value=str(bag))])

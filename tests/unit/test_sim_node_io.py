@@ -42,3 +42,37 @@ def test_node_config_validation():
         WalkConfig(speed_mps=5.0)
     with pytest.raises(ConfigError):
         WalkConfig(slope_deg=30.0)
+
+
+def test_duplicate_joint_name_is_a_bad_command():
+    cmd = ExoCommandInput()
+    names = ['hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_r',
+             'hip_flexion_l']
+    assert not cmd.update(names, [1.0, 2.0, 3.0, 4.0, 30.0], 0.0)
+    assert cmd.last_problem == 'duplicate' and 'hip_flexion_l' in cmd.last_error
+    np.testing.assert_array_equal(cmd.current(0.01), np.zeros(4))
+
+
+def _sim_params(**changes):
+    from exo_sim.ros.sim_node import PARAMETERS
+    return {**{name: default for name, (default, _) in PARAMETERS.items()}, **changes}
+
+
+@pytest.mark.parametrize('changes, words', [
+    ({'seed': -1}, "'seed'.*0 <= seed"), ({'seed': 2 ** 40}, "'seed'"),
+    ({'slope_deg': float('nan')}, "'slope_deg'.*finite"),
+    ({'actuation_delay_s': 1e6}, "'actuation_delay_s'.*<= 1.0 s"),
+    ({'actuation_delay_s': -0.01}, "'actuation_delay_s'"),
+    ({'command_watchdog_s': float('inf')}, "'command_watchdog_s'"),
+    ({'publish_clock': 'maybe'}, "'publish_clock'"),
+])
+def test_sim_node_settings_refused_naming_the_parameter(changes, words):
+    from exo_sim.core.node_io import sim_node_config
+    with pytest.raises(ConfigError, match=words):
+        sim_node_config(_sim_params(**changes))
+
+
+def test_sim_node_settings_defaults():
+    from exo_sim.core.node_io import sim_node_config
+    cfg = sim_node_config(_sim_params(real_time_factor=2.0))
+    assert cfg.publish_clock and cfg.walk.seed == 0 and cfg.walk.actuation_delay_s == 0.025

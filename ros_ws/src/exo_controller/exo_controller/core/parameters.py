@@ -16,8 +16,8 @@ from typing import Callable, Iterable, Mapping
 ErrorFactory = Callable[[str, object, str], Exception]
 
 
-def _describe(value: object) -> str:
-    return f'{value!r} ({type(value).__name__})'
+def _needs(requirement: str, value: object) -> str:
+    return f'{requirement}, not {type(value).__name__}'
 
 
 def coerce_parameter(name: str, value: object, default: object, error: ErrorFactory) -> object:
@@ -32,23 +32,23 @@ def coerce_parameter(name: str, value: object, default: object, error: ErrorFact
     if isinstance(default, bool):
         if isinstance(value, bool):
             return value
-        raise error(name, _describe(value), 'true or false')
+        raise error(name, value, _needs('true or false', value))
     if isinstance(default, float):
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return float(value)
-        raise error(name, _describe(value), 'a number')
+        raise error(name, value, _needs('a number', value))
     if isinstance(default, int):
         if isinstance(value, int) and not isinstance(value, bool):
             return value
-        raise error(name, _describe(value), 'an integer')
+        raise error(name, value, _needs('an integer', value))
     if isinstance(default, str):
         if isinstance(value, str):
             return value
-        raise error(name, _describe(value), 'a string')
+        raise error(name, value, _needs('a string', value))
     if isinstance(default, (list, tuple)):
         if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
             return list(value)
-        raise error(name, _describe(value), 'a list of strings, e.g. [a, b]')
+        raise error(name, value, _needs('a list of strings, e.g. [a, b]', value))
     raise TypeError(f'parameter {name!r}: unsupported default {default!r}')
 
 

@@ -29,6 +29,13 @@ class ParameterError(ExoEvalError):
         super().__init__(f"parameter '{name}': expected {requirement}, found {value!r}")
 
 
+#: Accepted replay real-time factors.
+MIN_RATE = 0.01
+MAX_RATE = 1000.0
+#: Longest wait before the first sample, s.
+MAX_START_DELAY_S = 60.0
+
+
 def _check(name: str, value: object, ok: bool, requirement: str) -> None:
     if not ok:
         raise ParameterError(name, value, requirement)
@@ -47,6 +54,10 @@ class ReplayConfig:
     :param loop: start again at the end (stamps keep increasing, see core.replay).
     :param start_offset_s: bag time skipped at the start, s, >= 0.
     :param publish_clock: publish ``/clock`` with the bag time of the last sample sent.
+    :param wait_for_subscribers: start when ``joint_states`` has this many subscriptions, >= 0.
+    :param wait_for_moment_subscribers: the same for ``biomech/joint_moments``, >= 0.
+    :param start_delay_s: wall time between the subscriptions being there and the first
+        sample, s, in [0, MAX_START_DELAY_S].
     """
 
     bag: str
@@ -54,13 +65,24 @@ class ReplayConfig:
     loop: bool = False
     start_offset_s: float = 0.0
     publish_clock: bool = False
+    wait_for_subscribers: int = 0
+    wait_for_moment_subscribers: int = 0
+    start_delay_s: float = 0.5
 
     def __post_init__(self) -> None:
         _check('bag', self.bag, bool(self.bag), 'a bag folder')
-        _check('rate', self.rate, _finite(self.rate) and 0 < self.rate <= 1000,
-               '0 < rate <= 1000 (real-time factor)')
+        # below MIN_RATE a trial of seconds would take hours: a typo, not a replay
+        _check('rate', self.rate, _finite(self.rate) and MIN_RATE <= self.rate <= MAX_RATE,
+               f'{MIN_RATE:g} <= rate <= {MAX_RATE:g} (real-time factor)')
         _check('start_offset_s', self.start_offset_s,
                _finite(self.start_offset_s) and self.start_offset_s >= 0, '>= 0 s')
+        for name in ('wait_for_subscribers', 'wait_for_moment_subscribers'):
+            value = getattr(self, name)
+            _check(name, value, isinstance(value, int) and 0 <= value <= 1000,
+                   'an integer 0 <= n <= 1000')
+        _check('start_delay_s', self.start_delay_s,
+               _finite(self.start_delay_s) and 0 <= self.start_delay_s <= MAX_START_DELAY_S,
+               f'0 <= start_delay_s <= {MAX_START_DELAY_S:g} s')
 
 
 @dataclass(frozen=True)

@@ -27,18 +27,18 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.joint_map import JointMapper
+from exo_controller.ros.parameters import declare_and_read
 from exo_eval.core.alignment import StreamAligner
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial_metadata
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.evaluate import write_outputs
-from exo_eval.core.node_config import EvaluatorConfig
+from exo_eval.core.report import write_outputs
+from exo_eval.core.node_config import EvaluatorConfig, ParameterError
 from exo_eval.core.stream_eval import evaluate_streams, METADATA_FIELDS
 from exo_eval.ros.qos import adapted_qos, STATUS_QOS
 
@@ -72,14 +72,11 @@ class EvaluatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('evaluator_node', **kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_and_read(self, PARAMETERS, ParameterError)
         self.config = EvaluatorConfig(
-            out_dir=str(p['out_dir']), model_name=str(p['model_name']),
-            delay_s=float(p['delay_s']), bag=str(p['bag']),
-            idle_timeout_s=float(p['idle_timeout_s']), drain_s=float(p['drain_s']),
-            figures=bool(p['figures']), joint_names=tuple(p['joint_names']))
+            out_dir=p['out_dir'], model_name=p['model_name'], delay_s=p['delay_s'],
+            bag=p['bag'], idle_timeout_s=p['idle_timeout_s'], drain_s=p['drain_s'],
+            figures=p['figures'], joint_names=tuple(p['joint_names']))
         self.metadata: dict = {}
         if self.config.bag:
             doc = read_trial_metadata(self.config.bag)

@@ -26,17 +26,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
+from exo_controller.ros.parameters import declare_and_read
 from exo_controller.ros.node_main import ends_at_shutdown
 from exo_controller.core.features import JOINT_NAMES
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial, stamps_ns
-from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.node_config import ReplayConfig
+from exo_eval.core.errors import ExoEvalError, InputFileError
+from exo_eval.core.node_config import ParameterError, ReplayConfig
 from exo_eval.core.replay import ReplaySchedule, resync_start_ns
 from exo_eval.ros.qos import publish_qos, STATUS_QOS
 
@@ -46,8 +46,8 @@ STATUS_TOPIC = 'replay/status'
 PARAMETERS: dict[str, tuple[object, str]] = {
     'bag': ('', 'Trial bag folder (exo_eval layout). Missing or unreadable: the node exits 2 '
                 'naming the file.'),
-    'rate': (1.0, 'Real-time factor (1.0 = recorded timing, 20.0 = 20x faster). Stamps are the '
-                  "bag's own at any rate."),
+    'rate': (1.0, 'Real-time factor (1.0 = recorded timing, 20.0 = 20x faster; 0.01-1000). '
+                  "Stamps are the bag's own at any rate."),
     'loop': (False, 'Start again at the end; stamps of later passes continue after the last '
                     'one (never backwards).'),
     'start_offset_s': (0.0, 'Bag time skipped at the start, s.'),
@@ -58,7 +58,8 @@ PARAMETERS: dict[str, tuple[object, str]] = {
                                 'subscriber matched are lost to it.'),
     'wait_for_moment_subscribers': (0, 'Same for biomech/joint_moments.'),
     'start_delay_s': (0.5, 'Wall time between the subscriptions being there and the first '
-                           'sample, s (lets subscribers finish their side of discovery).'),
+                           'sample, s, 0-60 (lets subscribers finish their side of '
+                           'discovery).'),
     'exit_at_end': (True, 'Exit 0 at the end of the bag (not looping) once reliable '
                           'subscribers acknowledged everything; false keeps the node alive.'),
 }
@@ -73,17 +74,23 @@ class ReplayNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('replay_node', **kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
-        self.config = ReplayConfig(bag=str(p['bag']), rate=float(p['rate']), loop=bool(p['loop']),
-                                   start_offset_s=float(p['start_offset_s']),
-                                   publish_clock=bool(p['publish_clock']))
-        self.wait_for = (int(p['wait_for_subscribers']), int(p['wait_for_moment_subscribers']))
-        self.start_delay_s = max(0.0, float(p['start_delay_s']))
-        self.exit_at_end = bool(p['exit_at_end'])
+        p = declare_and_read(self, PARAMETERS, ParameterError)
+        self.config = ReplayConfig(
+            bag=p['bag'], rate=p['rate'], loop=p['loop'], start_offset_s=p['start_offset_s'],
+            publish_clock=p['publish_clock'], wait_for_subscribers=p['wait_for_subscribers'],
+            wait_for_moment_subscribers=p['wait_for_moment_subscribers'],
+            start_delay_s=p['start_delay_s'])
+        self.wait_for = (self.config.wait_for_subscribers,
+                         self.config.wait_for_moment_subscribers)
+        self.start_delay_s = self.config.start_delay_s
+        self.exit_at_end = p['exit_at_end']
         self.trial = read_trial(self.config.bag)
         stamps = stamps_ns(self.trial.time_s)
+        if len(stamps) < 2:
+            # the sample period (and so the timer) comes from the stamps' spacing
+            raise InputFileError(self.config.bag, 'too few samples to replay',
+                                 column=JOINT_STATES_TOPIC, expected='>= 2 samples',
+                                 found=len(stamps))
         self.schedule = ReplaySchedule(stamps, rate=self.config.rate,
                                        start_offset_s=self.config.start_offset_s,
                                        loop=self.config.loop)

@@ -1,9 +1,12 @@
 """Pure helpers of sim_node: validated settings and the exo torque command input (no ROS).
 
 ``ExoCommandInput`` maps a JointState-like (names, efforts) command to the simulator's
-EXO_JOINTS order. Names not listed are ignored; a command missing one of the four joints, with a
-non-finite value, or with mismatched lengths is rejected (zero torque, counted in ``rejected``).
-A command older than ``watchdog_s`` of simulated time gives zero torque.
+EXO_JOINTS order. Names not listed are ignored; a command missing one of the four joints,
+naming a joint more than once, with a non-finite value, or with mismatched lengths is rejected
+(zero torque, counted in ``rejected``; ``last_problem`` says which kind, for de-duplicated
+logging). A command older than ``watchdog_s`` of simulated time gives zero torque.
+
+:func:`sim_node_config` turns sim_node's type-checked parameter values into validated settings.
 """
 
 from __future__ import annotations
@@ -60,19 +63,24 @@ class ExoCommandInput:
         self._time_s: float | None = None
         self.accepted = 0
         self.rejected = 0
+        self.last_problem = ''
         self.last_error = ''
 
     def update(self, names: Sequence[str], efforts: Sequence[float], now_s: float) -> bool:
         """Take a command received at sim time ``now_s``; False (and zero torque) if invalid."""
         if len(names) != len(efforts):
-            return self._reject(f'{len(names)} names but {len(efforts)} efforts')
+            return self._reject('lengths', f'{len(names)} names but {len(efforts)} efforts')
+        repeated = sorted({n for n in names if list(names).count(n) > 1})
+        if repeated:
+            # which of the values would be meant is unknowable: never take one silently
+            return self._reject('duplicate', f'joints {repeated} named more than once')
         lookup = dict(zip(names, efforts))
         missing = [j for j in EXO_JOINTS if j not in lookup]
         if missing:
-            return self._reject(f'missing joints {missing} (got {list(names)})')
+            return self._reject('missing', f'missing joints {missing} (got {list(names)[:8]})')
         torque = np.array([float(lookup[j]) for j in EXO_JOINTS])
         if not np.isfinite(torque).all():
-            return self._reject(f'non-finite effort {torque.tolist()}')
+            return self._reject('non_finite', f'non-finite effort {torque.tolist()}')
         self._torque = np.clip(torque, -EXO_MAX_TORQUE_NM, EXO_MAX_TORQUE_NM)
         self._time_s = now_s
         self.accepted += 1
@@ -84,9 +92,53 @@ class ExoCommandInput:
             return np.zeros(len(EXO_JOINTS))
         return self._torque.copy()
 
-    def _reject(self, why: str) -> bool:
+    def _reject(self, kind: str, why: str) -> bool:
         self.rejected += 1
+        self.last_problem = kind
         self.last_error = why
         self._torque = np.zeros(len(EXO_JOINTS))
         self._time_s = None
         return False
+
+
+#: Seeds the environment accepts (it adds the reset count to the seed).
+MAX_SEED = 2 ** 31 - 1
+#: Longest actuation delay sim_node accepts, s (the paper's delays are tens of ms).
+MAX_ACTUATION_DELAY_S = 1.0
+
+
+def _require(name: str, value: object, ok: bool, requirement: str) -> None:
+    if not ok:
+        raise ConfigError(f"parameter '{name}': expected {requirement}, found {value!r}")
+
+
+def sim_node_config(p: dict) -> SimNodeConfig:
+    """Validated sim_node settings from type-checked parameter values (name -> value).
+
+    Every number must be finite (a NaN slope would pass the range checks and make the human
+    fall every step); ``seed`` in [0, MAX_SEED]; ``actuation_delay_s`` in
+    [0, MAX_ACTUATION_DELAY_S] s; ``command_watchdog_s`` in (0, 10] s.
+
+    :raises ConfigError: naming the parameter, what was expected and what was found.
+    """
+    for name in ('speed_mps', 'slope_deg', 'body_mass_kg', 'body_height_m',
+                 'actuation_delay_s', 'real_time_factor', 'command_watchdog_s'):
+        _require(name, p[name], math.isfinite(p[name]), 'a finite number')
+    _require('seed', p['seed'], 0 <= p['seed'] <= MAX_SEED, f'0 <= seed <= {MAX_SEED}')
+    _require('actuation_delay_s', p['actuation_delay_s'],
+             0.0 <= p['actuation_delay_s'] <= MAX_ACTUATION_DELAY_S,
+             f'0 <= actuation_delay_s <= {MAX_ACTUATION_DELAY_S} s')
+    _require('command_watchdog_s', p['command_watchdog_s'],
+             0.0 < p['command_watchdog_s'] <= 10.0, '0 < command_watchdog_s <= 10 s')
+    clock = str(p['publish_clock']).lower()
+    _require('publish_clock', p['publish_clock'], clock in ('auto', 'true', 'false'),
+             "'auto', 'true' or 'false'")
+    walk = WalkConfig(speed_mps=p['speed_mps'], slope_deg=p['slope_deg'],
+                      height_m=p['body_height_m'], mass_kg=p['body_mass_kg'],
+                      actuation_delay_s=p['actuation_delay_s'], seed=p['seed'],
+                      speed_regulation=p['speed_regulation'])
+    rtf = p['real_time_factor']
+    return SimNodeConfig(walk=walk, real_time_factor=rtf,
+                         publish_clock=(rtf != 1.0) if clock == 'auto' else clock == 'true',
+                         policy=p['policy'], reset_on_fall=p['reset_on_fall'],
+                         command_watchdog_s=p['command_watchdog_s'])

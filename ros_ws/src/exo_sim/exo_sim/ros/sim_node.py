@@ -18,17 +18,19 @@ All physics and bookkeeping are in :class:`exo_sim.core.runner.SimRunner`.
 from __future__ import annotations
 
 import sys
+import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from exo_sim.core.errors import ExoSimError
+from exo_controller.core.problem_log import held_back_note, ProblemLog
+from exo_controller.ros.parameters import declare_and_read
+from exo_sim.core.errors import ConfigError, ExoSimError
 from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
-from exo_sim.core.node_io import ExoCommandInput, SimNodeConfig
-from exo_sim.core.runner import resolve_policy, SimRunner, WalkConfig
+from exo_sim.core.node_io import ExoCommandInput, sim_node_config
+from exo_sim.core.runner import resolve_policy, SimRunner
 
 PARAMETERS: dict[str, tuple[object, str]] = {
     'speed_mps': (1.2, 'Commanded walking speed, m/s (0.3-3.0; the policy is trained on '
@@ -37,8 +39,8 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'body_mass_kg': (75.35, 'Body mass, kg (53.6-97.1).'),
     'body_height_m': (1.745, 'Body height, m (1.55-1.94).'),
     'actuation_delay_s': (0.025, 'Delay from torque command to applied exo torque, s, rounded '
-                                 'up to 2 ms physics steps.'),
-    'seed': (0, 'Simulation seed.'),
+                                 'up to 2 ms physics steps (0-1 s).'),
+    'seed': (0, 'Simulation seed (0 to 2**31 - 1).'),
     'real_time_factor': (1.0, 'Simulated seconds per wall second (0.01-100). != 1 should be '
                               'used with publish_clock and use_sim_time in the other nodes.'),
     'publish_clock': ('auto', "'auto' (publish /clock when real_time_factor != 1), 'true' "
@@ -53,6 +55,10 @@ PARAMETERS: dict[str, tuple[object, str]] = {
 }
 
 
+def _parameter_error(name: str, value: object, requirement: str) -> ConfigError:
+    return ConfigError(f"parameter '{name}': expected {requirement}, found {value!r}")
+
+
 def _stamp(msg, t_ns: int) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t_ns), 1_000_000_000)
 
@@ -62,9 +68,7 @@ class SimNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('sim_node', **node_kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        self.config = self._read_config()
+        self.config = sim_node_config(declare_and_read(self, PARAMETERS, _parameter_error))
         policy = resolve_policy(self.config.policy)
         self.runner = SimRunner(self.config.walk, policy)
         self.commands = ExoCommandInput(self.config.command_watchdog_s)
@@ -72,7 +76,7 @@ class SimNode(Node):
         self._sim_elapsed_s = 0.0  # sim time over resets (stamps keep increasing)
         self._stopped = False
         self._falls = 0
-        self._warned = False
+        self._problems = ProblemLog()
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 100)
         self.moment_pub = self.create_publisher(JointState, 'biomech/joint_moments', 100)
         self.exo_pub = self.create_publisher(JointState, 'sim/exo_torque_applied', 100)
@@ -87,29 +91,17 @@ class SimNode(Node):
             f'{self.config.walk.actuation_delay_s} s, rtf {self.config.real_time_factor}, '
             f"policy {policy.card.get('path') if policy else 'none (reference PD only)'}")
 
-    def _read_config(self) -> SimNodeConfig:
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
-        walk = WalkConfig(speed_mps=float(p['speed_mps']), slope_deg=float(p['slope_deg']),
-                          height_m=float(p['body_height_m']), mass_kg=float(p['body_mass_kg']),
-                          actuation_delay_s=float(p['actuation_delay_s']), seed=int(p['seed']),
-                          speed_regulation=bool(p['speed_regulation']))
-        rtf = float(p['real_time_factor'])
-        clock = str(p['publish_clock']).lower()
-        if clock not in ('auto', 'true', 'false'):
-            raise ValueError(f"publish_clock must be 'auto', 'true' or 'false', got {clock!r}")
-        return SimNodeConfig(walk=walk, real_time_factor=rtf,
-                             publish_clock=(rtf != 1.0) if clock == 'auto' else clock == 'true',
-                             policy=str(p['policy']), reset_on_fall=bool(p['reset_on_fall']),
-                             command_watchdog_s=float(p['command_watchdog_s']))
-
     def _sim_now_s(self) -> float:
         return self._sim_elapsed_s + self.runner.time_s
 
     def _on_command(self, msg: JointState) -> None:
-        if not self.commands.update(msg.name, msg.effort, self._sim_now_s()) and not self._warned:
-            self._warned = True
+        if self.commands.update(msg.name, msg.effort, self._sim_now_s()):
+            return
+        held_back = self._problems.report(self.commands.last_problem, time.monotonic())
+        if held_back is not None:
             self.get_logger().warning(f'bad exo/torque_command ({self.commands.last_error}): '
-                                      'zero exo torque until a valid one arrives')
+                                      'zero exo torque until a valid one arrives'
+                                      + held_back_note(held_back))
 
     def _on_timer(self) -> None:
         if self._stopped:
