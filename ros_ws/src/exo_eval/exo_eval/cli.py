@@ -14,7 +14,7 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the full ``exo-eval`` argument parser."""
-    from exo_eval import cli_convert, cli_evaluate, cli_gait_check, cli_transfer
+    from exo_eval import cli_convert, cli_evaluate, cli_gait_check, cli_ros_replay, cli_transfer
 
     parser = argparse.ArgumentParser(prog='exo-eval', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -22,6 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_evaluate.add_parser(sub)
     cli_transfer.add_parser(sub)
     cli_gait_check.add_parser(sub)
+    cli_ros_replay.add_parser(sub)
     return parser
 
 

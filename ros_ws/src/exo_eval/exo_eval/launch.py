@@ -1,6 +1,7 @@
 """A small launcher (launch_ros is not on PyPI): a free ROS_DOMAIN_ID, node processes, waits.
 
-Used by `make demo` (exo_eval.pipeline), the tests and the benchmarks.
+Used by `make demo` and ``exo-eval ros-replay`` (exo_eval.pipeline), the tests and the
+benchmarks.
 
 Every test that talks ROS takes a :class:`DomainLease` (an flock'ed file per domain id, so
 parallel pytest runs of several developers on one machine never share a domain; the lock goes
@@ -67,6 +68,19 @@ def ros_env(domain_id: int, extra: dict[str, str] | None = None) -> dict[str, st
     env = dict(os.environ)
     env.update({'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0'})
+    env.update(extra or {})
+    return env
+
+
+def user_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """Return this process's environment for node processes, keeping the user's ROS domain.
+
+    Unlike :func:`ros_env` (tests: an isolated domain) the ``ROS_DOMAIN_ID`` and discovery
+    range stay as the user set them (nodes default the range to LOCALHOST themselves); only the
+    output is made unbuffered and uncoloured so that the logs are complete and readable.
+    """
+    env = dict(os.environ)
+    env.update({'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0'})
     env.update(extra or {})
     return env
 
