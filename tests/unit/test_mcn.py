@@ -94,16 +94,16 @@ def test_bad_model_folders_give_clear_errors(tmp_path, trained):
     tensors = load_file(str(trained / 'weights.safetensors'))
     save_file(tensors, str(bad / 'weights.safetensors'))
     (bad / 'model_card.json').write_text('{not json')
-    with pytest.raises(McnFileError, match='not readable JSON'):
+    with pytest.raises(McnFileError, match='not valid JSON'):
         load_mcn(bad)
     wrong = dict(card, output_names=list(reversed(MUSCLE_NAMES)))
     (bad / 'model_card.json').write_text(json.dumps(wrong))
-    with pytest.raises(McnFileError, match='output_names differ'):
+    with pytest.raises(McnFileError, match="field 'output_names'"):
         load_mcn(bad)
     (bad / 'model_card.json').write_text(json.dumps(card))
     save_file({k: v for k, v in tensors.items() if k != 'layers.2.bias'},
               str(bad / 'weights.safetensors'))
-    with pytest.raises(McnFileError, match='missing tensor'):
+    with pytest.raises(McnFileError, match="field 'layers.2.bias'"):
         load_mcn(bad)
     (bad / 'weights.safetensors').write_bytes(b'garbage')
     with pytest.raises(McnFileError, match='weights.safetensors'):
@@ -124,3 +124,20 @@ def test_mcn_check_writes_metrics_and_figure(tmp_path, trained):
         assert 0.0 <= j['achievable_fraction'] <= 1.0
     assert res['optimal']['loss'] <= res['optimal']['mcn_loss_same_states'] + 1e-12
     assert (out / 'mcn_tracking_1p2mps.png').stat().st_size > 10_000
+
+
+def test_one_flipped_bit_in_the_weights_is_refused(tmp_path, trained):
+    import hashlib
+    import shutil
+    folder = tmp_path / 'flipped'
+    shutil.copytree(trained, folder)
+    weights = folder / 'weights.safetensors'
+    expected = hashlib.sha256(weights.read_bytes()).hexdigest()
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0x01
+    weights.write_bytes(bytes(data))
+    load_file(str(weights))  # still a readable safetensors file: only the digest can tell
+    with pytest.raises(McnFileError, match=expected) as err:
+        load_mcn(folder)
+    assert str(weights) in str(err.value)
+    assert hashlib.sha256(bytes(data)).hexdigest() in str(err.value)

@@ -89,10 +89,41 @@ def test_wrong_tensor_shape_is_reported(tmp_path):
         load_model(folder)
 
 
+def _redigest(folder):
+    """Store the digest of the current weight file in the card (a deliberate replacement)."""
+    import hashlib
+    card = json.loads((folder / CARD_FILE).read_text())
+    card['weights_sha256'] = hashlib.sha256((folder / WEIGHTS_FILE).read_bytes()).hexdigest()
+    (folder / CARD_FILE).write_text(json.dumps(card))
+
+
 def test_nan_weights_are_rejected(tmp_path):
     folder = _save(tmp_path)
     tensors = {k: v.double() for k, v in EcnMlp().state_dict().items()}
     tensors['net.2.bias'][0] = float('nan')
     save_file(tensors, str(folder / WEIGHTS_FILE))
+    _redigest(folder)
     with pytest.raises(ModelError, match='non-finite'):
         load_model(folder)
+
+
+def _flip_last_bit(path):
+    """Flip bit 0 of the file's last byte (an exponent bit of the last float64 weight)."""
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def test_one_flipped_bit_in_the_weights_is_refused_naming_both_digests(tmp_path):
+    import hashlib
+    folder = _save(tmp_path)
+    weights = folder / WEIGHTS_FILE
+    expected = hashlib.sha256(weights.read_bytes()).hexdigest()
+    assert json.loads((folder / CARD_FILE).read_text())['weights_sha256'] == expected
+    _flip_last_bit(weights)
+    found = hashlib.sha256(weights.read_bytes()).hexdigest()
+    with pytest.raises(ModelError) as err:
+        load_model(folder)
+    message = str(err.value)
+    assert str(weights) in message and expected in message and found in message
+    assert err.value.field == 'weights_sha256'

@@ -10,7 +10,7 @@ import pytest
 
 from exo_sim.cli import main
 from exo_sim.core.env import ExoWalkEnv
-from exo_sim.core.errors import PolicyFileError
+from exo_sim.core.errors import ConfigError, PolicyFileError
 from exo_sim.core.policy import CARD_FILE, load_policy
 from exo_sim.core.train import assist_for, export_policy, ranges_for, stage_for, TrainConfig
 
@@ -98,8 +98,11 @@ def test_policy_card_mismatch_is_rejected(tmp_path):
     (folder / CARD_FILE).write_text(json.dumps(card))
     with pytest.raises(PolicyFileError, match='observation_names'):
         load_policy(folder)
-    with pytest.raises(PolicyFileError, match='missing'):
+    with pytest.raises(PolicyFileError, match='not a folder'):
         load_policy(tmp_path / 'nothing')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(PolicyFileError, match=f'{CARD_FILE}: missing'):
+        load_policy(tmp_path / 'empty')
 
 
 def test_curriculum_anneals_assist_to_zero_and_ends_on_full_task():
@@ -165,7 +168,7 @@ def test_average_policies_is_the_parameter_mean_and_rejects_other_architectures(
     np.testing.assert_allclose(var(mid), (var(a) + var(b)) / 2)
     with pytest.raises(PolicyFileError, match='architecture'):
         average_policies([a, _mlp_policy(rng, sizes=(23, 4, 6))])
-    with pytest.raises(PolicyFileError):
+    with pytest.raises(ConfigError, match='at least one'):
         average_policies([])
 
 
@@ -226,7 +229,6 @@ def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
 
 
 def test_corner_envs_draw_the_hard_corner_beyond_the_curriculum_only():
-    from exo_sim.core.errors import ConfigError
     from exo_sim.core.train import CORNER_RANGES, ranges_per_env
     cfg = TrainConfig(out_dir='x', n_envs=4, corner_envs=1)
     assert ranges_per_env(0.5, cfg) == [stage_for(0.5)[1]] * 4      # curriculum: no corner
@@ -262,3 +264,18 @@ def test_resume_refuses_a_checkpoint_outside_the_run_folder(tmp_path, capsys, wh
     assert 'last_checkpoint' in err and 'outside the run folder' in err and str(out) in err
     assert 'Traceback' not in err
     assert not (out / 'progress.csv').exists()  # refused before anything was trained
+
+
+def test_one_flipped_bit_in_the_policy_weights_is_refused(tmp_path):
+    import hashlib
+    from exo_sim.core.policy import save_policy, WEIGHTS_FILE
+    folder = save_policy(tmp_path / 'pol', _mlp_policy(np.random.default_rng(5)), {})
+    weights = folder / WEIGHTS_FILE
+    expected = hashlib.sha256(weights.read_bytes()).hexdigest()
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0x01
+    weights.write_bytes(bytes(data))
+    with pytest.raises(PolicyFileError, match=expected) as err:
+        load_policy(folder)
+    assert str(weights) in str(err.value)
+    assert hashlib.sha256(bytes(data)).hexdigest() in str(err.value)

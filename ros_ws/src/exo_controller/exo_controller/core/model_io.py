@@ -1,30 +1,32 @@
 """Saving and loading ``models/<name>/``: ``weights.safetensors`` + ``model_card.json``.
 
-Weights are stored as safetensors (never a pickle). Loading validates the card against the code:
-feature layout, joint names, rates, history length, architecture and tensor shapes; any
-difference raises :class:`~exo_controller.core.errors.ModelError` naming the field.
+Weights are stored as safetensors (never a pickle), with their sha256 in the card; files are
+written and read by :mod:`exo_controller.core.mlp_folder`. Loading validates the card against
+the code: feature layout, joint names, rates, history length, architecture, maximum torque,
+tensor names and shapes, the weights digest and finiteness; any difference raises
+:class:`~exo_controller.core.errors.ModelError` naming the file and the field.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
 
 from exo_controller.core.errors import ModelError
 from exo_controller.core.features import (DEFAULT_DELAY_S, HISTORY_LEN, JOINT_NAMES,
                                           MAX_TORQUE_NM, SAMPLE_RATE_HZ, feature_names)
+from exo_controller.core.mlp_folder import (environment_versions, load_mlp_folder,
+                                            MlpFolderSpec, require_equal, save_mlp_folder)
 from exo_controller.core.network import ARCHITECTURE, EcnMlp, NumpyEcn
 
 CARD_FILE = 'model_card.json'
 WEIGHTS_FILE = 'weights.safetensors'
 CARD_FORMAT_VERSION = 1
+FOLDER_SPEC = MlpFolderSpec(kind='ECN model', card_file=CARD_FILE, weights_file=WEIGHTS_FILE)
 #: Contract names of the shipped models, by terrain.
 MODEL_NAMES: dict[str, str] = {
     'level': 'ecn_level', 'incline_5': 'ecn_incline_5', 'incline_10': 'ecn_incline_10',
@@ -76,14 +78,13 @@ def save_model(folder: str | os.PathLike, network: EcnMlp, *, name: str, terrain
                default_delay_s: float = DEFAULT_DELAY_S, description: str = '') -> Path:
     """Write ``folder/weights.safetensors`` and ``folder/model_card.json``.
 
-    Files are written to temporaries and renamed, so an interrupted save leaves no half model.
+    Files are written to temporaries and renamed, so an interrupted save leaves no half model;
+    the card carries the weights' sha256 (:func:`~exo_controller.core.mlp_folder.save_mlp_folder`).
 
     :param training: free-form training record (command, data size, seed, versions, loss).
     :param metrics: in-simulation or evaluation results to store with the model.
     :returns: the folder path.
     """
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     card = {
         'name': name,
         'description': description,
@@ -95,16 +96,11 @@ def save_model(folder: str | os.PathLike, network: EcnMlp, *, name: str, terrain
         **code_card_fields(),
         'training': training,
         'metrics': metrics or {},
-        'versions': {'torch': torch.__version__, 'numpy': np.__version__},
+        'versions': environment_versions(),
     }
-    tensors = {k: v.detach().cpu().contiguous().double() for k, v in network.state_dict().items()}
-    tmp_weights = folder / (WEIGHTS_FILE + '.tmp')
-    tmp_card = folder / (CARD_FILE + '.tmp')
-    save_file(tensors, str(tmp_weights))
-    tmp_card.write_text(json.dumps(card, indent=2, sort_keys=False) + '\n')
-    os.replace(tmp_weights, folder / WEIGHTS_FILE)
-    os.replace(tmp_card, folder / CARD_FILE)
-    return folder
+    tensors = {k: v.detach().cpu().contiguous().double().numpy()
+               for k, v in network.state_dict().items()}
+    return save_mlp_folder(folder, FOLDER_SPEC, card, tensors)
 
 
 def resolve_model_path(model: str, models_dir: str | os.PathLike | None = None) -> Path:
@@ -140,49 +136,32 @@ def load_model(model: str | os.PathLike, models_dir: str | os.PathLike | None = 
     """Load and validate a model folder (or a name under ``models_dir``).
 
     :raises ModelError: missing files, unreadable JSON, a card field that differs from the code,
-        missing/extra/misshaped tensors, or non-finite weights.
+        missing/extra/misshaped tensors, weights that do not match the card's digest, or
+        non-finite weights.
+    :warns UnverifiedWeightsWarning: the card has no weights digest (loaded unchecked).
     """
     folder = resolve_model_path(str(model), models_dir)
-    card_path = folder / CARD_FILE
-    weights_path = folder / WEIGHTS_FILE
-    if not card_path.is_file():
-        raise ModelError(str(card_path), 'model card not found')
-    try:
-        card = json.loads(card_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelError(str(card_path), f'model card is not valid JSON: {exc}') from exc
-    if not isinstance(card, dict):
-        raise ModelError(str(card_path), 'model card is not a JSON object')
-    for field, expected in code_card_fields().items():
-        found = card.get(field)
-        if isinstance(expected, float) and isinstance(found, (int, float)):
-            same = float(found) == expected
-        else:
-            same = found == expected
-        if not same:
-            raise ModelError(str(card_path), 'model card does not match the code', field,
-                             expected, found)
+    loaded = load_mlp_folder(folder, FOLDER_SPEC, check_card=_check_card,
+                             check_tensors=_check_tensors)
+    network = EcnMlp().double()
+    network.load_state_dict({k: torch.from_numpy(v).double() for k, v in loaded.tensors.items()})
+    network.eval()
+    return LoadedModel(folder, loaded.card, network, NumpyEcn(network.state_dict()))
+
+
+def _check_card(card: dict, card_path: Path) -> None:
+    require_equal(card, card_path, code_card_fields(), FOLDER_SPEC)
     max_torque = card.get('max_torque_nm')
-    if not isinstance(max_torque, (int, float)) or not 0 < max_torque <= 1000:
+    if isinstance(max_torque, bool) or not isinstance(max_torque, (int, float)) \
+            or not 0 < max_torque <= 1000:
         raise ModelError(str(card_path), 'bad max torque', 'max_torque_nm', '0 < x <= 1000',
                          max_torque)
-    if not weights_path.is_file():
-        raise ModelError(str(weights_path), 'weight file not found')
-    try:
-        tensors = load_file(str(weights_path))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise ModelError(str(weights_path), f'weight file is not valid safetensors: {exc}'
-                         ) from exc
-    network = EcnMlp().double()
-    expected_shapes = {k: tuple(v.shape) for k, v in network.state_dict().items()}
-    found_shapes = {k: tuple(v.shape) for k, v in tensors.items()}
-    for key in sorted(set(expected_shapes) | set(found_shapes)):
-        if expected_shapes.get(key) != found_shapes.get(key):
+
+
+def _check_tensors(tensors: dict[str, np.ndarray], card: dict, weights_path: Path) -> None:
+    expected = {k: tuple(v.shape) for k, v in EcnMlp().state_dict().items()}
+    for key in sorted(set(expected) | set(tensors)):
+        found = tuple(tensors[key].shape) if key in tensors else None
+        if expected.get(key) != found:
             raise ModelError(str(weights_path), 'tensor does not match the architecture', key,
-                             expected_shapes.get(key), found_shapes.get(key))
-    for key, tensor in tensors.items():
-        if not torch.isfinite(tensor).all():
-            raise ModelError(str(weights_path), f"tensor '{key}' holds non-finite values")
-    network.load_state_dict({k: v.double() for k, v in tensors.items()})
-    network.eval()
-    return LoadedModel(folder, card, network, NumpyEcn(network.state_dict()))
+                             expected.get(key), found)

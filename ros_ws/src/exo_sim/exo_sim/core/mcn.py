@@ -20,7 +20,8 @@ computed with MuJoCo at every sampled state; loss (Adam, minibatches)
 (torque error in N*m/kg). Fixed seeds, ``torch.set_num_threads(1)``.
 
 Files (:func:`save_mcn` / :func:`load_mcn`): ``model_card.json`` + ``weights.safetensors``
-(``layers.<i>.weight`` (out, in), ``layers.<i>.bias``, float32); nothing is unpickled.
+(``layers.<i>.weight`` (out, in), ``layers.<i>.bias``, float32); nothing is unpickled; the card
+carries the weights' sha256 (files written and read by :mod:`exo_controller.core.mlp_folder`).
 """
 
 from __future__ import annotations
@@ -30,16 +31,16 @@ import json
 import math
 import os
 from pathlib import Path
-import platform
 import time
 from typing import Callable
 
-import mujoco
 import numpy as np
 
+from exo_controller.core.mlp_folder import card_value, environment_versions, layer_stack, \
+    load_mlp_folder, MlpFolderSpec, require_equal, save_mlp_folder
 from exo_sim.core.anthropometry import make_anthropometry, MAX_HEIGHT_M, MAX_MASS_KG, \
     MEDIAN_HEIGHT_M, MEDIAN_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
-from exo_sim.core.errors import ExoSimError
+from exo_sim.core.errors import McnFileError
 from exo_sim.core.model_builder import JOINT_RANGE_DEG, joint_kind, LEG_JOINTS
 from exo_sim.core.muscles import ACTIVATION_TIME_CONSTANTS_S, DEFAULT_VMAX, MUSCLE_GROUPS, \
     MUSCLE_NAMES, MuscleModel, MuscleOptions, OPERATING_RANGE, REFERENCE_HEIGHT_M, \
@@ -56,10 +57,8 @@ HIDDEN_SIZES = (128, 128)
 INPUT_NAMES = tuple([f'{j}_rad' for j in LEG_JOINTS] + [f'{j}_rad_s' for j in LEG_JOINTS]
                     + [f'{j}_desired_nm' for j in LEG_JOINTS])
 SPEED_RANGE_MPS = (0.65, 2.0)
-
-
-class McnFileError(ExoSimError):
-    """An MCN folder is missing files, or its card does not match this code."""
+FOLDER_SPEC = MlpFolderSpec(kind='MCN', card_file=CARD_FILE, weights_file=WEIGHTS_FILE,
+                            error=McnFileError)
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -428,7 +427,7 @@ def train_mcn(config: TrainMcnConfig, *, progress: Callable[[str], None] | None 
             'sampling': {k: v for k, v in asdict(train_cfg).items()
                          if k not in ('n_samples', 'seed')},
             'data_s': round(t_data, 2), 'wall_s': round(time.monotonic() - t0, 2),
-            'history': history, 'versions': _versions(),
+            'history': history, 'versions': environment_versions(),
         },
         'results': {
             'final_train_loss': mcn_loss(train, train_act, config.w_effort),
@@ -459,14 +458,6 @@ def subset(d: McnDataset, n: int) -> McnDataset:
     return McnDataset(**{k: v[:n] for k, v in d.__dict__.items()})
 
 
-def _versions() -> dict:
-    import safetensors
-    import torch
-    return {'python': platform.python_version(), 'torch': torch.__version__,
-            'mujoco': mujoco.__version__, 'numpy': np.__version__,
-            'safetensors': safetensors.__version__}
-
-
 # ----------------------------------------------------------------------------- files
 def _muscle_record() -> dict:
     return {'muscle_names': list(MUSCLE_NAMES),
@@ -482,15 +473,15 @@ _CARD_CODE_KEYS = ('format_version', 'kind', 'architecture', 'input_names', 'inp
 
 
 def save_mcn(folder: str | os.PathLike, net: NumpyMcn, card: dict | None = None) -> Path:
-    """Write ``model_card.json`` + ``weights.safetensors`` into ``folder`` (created)."""
-    from safetensors.numpy import save_file
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    """Write ``model_card.json`` + ``weights.safetensors`` into ``folder`` (created).
+
+    :param card: extra card fields (training record, results; default ``net.card``); the
+        fields this code computes (format, inputs, outputs, muscles) are always its own.
+    """
     tensors = {}
     for i, (w, b) in enumerate(net.weights):
         tensors[f'layers.{i}.weight'] = np.ascontiguousarray(w, np.float32)
         tensors[f'layers.{i}.bias'] = np.ascontiguousarray(b, np.float32)
-    save_file(tensors, str(folder / WEIGHTS_FILE))
     extra = {k: v for k, v in (card if card is not None else net.card).items()
              if k not in ('path',)}
     full = {
@@ -501,73 +492,55 @@ def save_mcn(folder: str | os.PathLike, net: NumpyMcn, card: dict | None = None)
                          + [int(w.shape[0]) for w, _ in net.weights],
                          'activation': 'tanh', 'output': 'sigmoid'},
         'input_names': list(INPUT_NAMES),
-        'input_scales': {'angle_rad': ANGLE_SCALE_RAD, 'velocity_rad_s': VELOCITY_SCALE_RAD_S,
-                         'torque_nm_per_strength': TORQUE_SCALE_NM},
+        'input_scales': _input_scales(),
         'strength_scale': '(mass_kg / 80) * (height_m / 1.80); torque input = '
                           'tau_nm / (torque_nm_per_strength * strength_scale)',
         'output_names': list(MUSCLE_NAMES),
         'muscles': _muscle_record(),
         **{k: v for k, v in extra.items() if k not in _CARD_CODE_KEYS},
     }
-    (folder / CARD_FILE).write_text(json.dumps(full, indent=2) + '\n')
-    return folder
+    return save_mlp_folder(folder, FOLDER_SPEC, full, tensors)
 
 
 def load_mcn(folder: str | os.PathLike) -> NumpyMcn:
     """Load an MCN folder, validated against this code's inputs and muscle model.
 
-    :raises McnFileError: folder or files missing, unreadable card, format/inputs/muscles
-        differ from the code, missing tensors or wrong shapes.
+    :raises McnFileError: (a :class:`~exo_controller.core.errors.ModelError`) folder or files
+        missing, unreadable card, format/inputs/scales/muscles differ from the code, a bad
+        ``architecture.layer_sizes``, missing or misshaped tensors, weights that do not match
+        the card's digest, non-finite weights.
+    :warns UnverifiedWeightsWarning: the card has no weights digest (loaded unchecked).
     """
-    from safetensors import SafetensorError
-    from safetensors.numpy import load_file
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise McnFileError(f'{folder}: not a folder (an MCN folder holds {CARD_FILE} and '
-                           f'{WEIGHTS_FILE})')
-    card_path, w_path = folder / CARD_FILE, folder / WEIGHTS_FILE
-    for p in (card_path, w_path):
-        if not p.is_file():
-            raise McnFileError(f'{p}: missing (an MCN folder holds {CARD_FILE} and '
-                               f'{WEIGHTS_FILE})')
-    try:
-        card = json.loads(card_path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise McnFileError(f'{card_path}: not readable JSON ({err})') from err
-    if not isinstance(card, dict) or card.get('format_version') != MCN_FORMAT_VERSION:
-        found = card.get('format_version') if isinstance(card, dict) else type(card).__name__
-        raise McnFileError(f'{card_path}: format_version {found}, expected '
-                           f'{MCN_FORMAT_VERSION}')
-    checks = (('input_names', list(INPUT_NAMES)), ('output_names', list(MUSCLE_NAMES)),
-              ('muscles', json.loads(json.dumps(_muscle_record()))))
-    for key, expected in checks:
-        if card.get(key) != expected:
-            raise McnFileError(f'{card_path}: {key} differ from the code: expected '
-                               f'{expected}, found {card.get(key)}')
-    scales = card.get('input_scales', {})
-    if scales != {'angle_rad': ANGLE_SCALE_RAD, 'velocity_rad_s': VELOCITY_SCALE_RAD_S,
-                  'torque_nm_per_strength': TORQUE_SCALE_NM}:
-        raise McnFileError(f'{card_path}: input_scales {scales} differ from the code')
-    try:
-        tensors = load_file(str(w_path))
-    except (SafetensorError, OSError) as err:
-        raise McnFileError(f'{w_path}: not a readable safetensors file ({err})') from err
-    sizes = card.get('architecture', {}).get('layer_sizes', [])
-    if len(sizes) < 2 or sizes[0] != len(INPUT_NAMES) or sizes[-1] != len(MUSCLE_NAMES):
-        raise McnFileError(f'{card_path}: architecture.layer_sizes {sizes} must start with '
-                           f'{len(INPUT_NAMES)} and end with {len(MUSCLE_NAMES)}')
-    weights = []
-    for i in range(len(sizes) - 1):
-        try:
-            w, b = tensors[f'layers.{i}.weight'], tensors[f'layers.{i}.bias']
-        except KeyError as err:
-            raise McnFileError(f'{w_path}: missing tensor {err}') from err
-        if w.shape != (sizes[i + 1], sizes[i]) or b.shape != (sizes[i + 1],):
-            raise McnFileError(f'{w_path}: layer {i} has shape {w.shape}/{b.shape}, expected '
-                               f'{(sizes[i + 1], sizes[i])}/{(sizes[i + 1],)}')
-        weights.append((w, b))
-    card['path'] = str(folder)
+    loaded = load_mlp_folder(folder, FOLDER_SPEC, check_card=_check_card,
+                             check_tensors=_check_tensors)
+    card = loaded.card
+    weights = layer_stack(loaded.tensors, card['architecture']['layer_sizes'],
+                          loaded.path / WEIGHTS_FILE, FOLDER_SPEC)
+    card['path'] = str(loaded.path)
     return NumpyMcn(weights, card)
+
+
+def _input_scales() -> dict:
+    return {'angle_rad': ANGLE_SCALE_RAD, 'velocity_rad_s': VELOCITY_SCALE_RAD_S,
+            'torque_nm_per_strength': TORQUE_SCALE_NM}
+
+
+def _check_card(card: dict, card_path: Path) -> None:
+    require_equal(card, card_path, {
+        'format_version': MCN_FORMAT_VERSION, 'input_names': list(INPUT_NAMES),
+        'output_names': list(MUSCLE_NAMES), 'muscles': json.loads(json.dumps(_muscle_record())),
+        'input_scales': _input_scales()}, FOLDER_SPEC)
+    sizes = card_value(card, card_path, 'architecture.layer_sizes', list, FOLDER_SPEC)
+    if len(sizes) < 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0
+                                 for n in sizes) \
+            or sizes[0] != len(INPUT_NAMES) or sizes[-1] != len(MUSCLE_NAMES):
+        raise McnFileError(str(card_path), 'card does not match the code',
+                           'architecture.layer_sizes', f'positive integers from '
+                           f'{len(INPUT_NAMES)} to {len(MUSCLE_NAMES)}', sizes)
+
+
+def _check_tensors(tensors: dict[str, np.ndarray], card: dict, weights_path: Path) -> None:
+    layer_stack(tensors, card['architecture']['layer_sizes'], weights_path, FOLDER_SPEC)
 
 
 __all__ = ['McnDataset', 'McnFileError', 'NumpyMcn', 'SampleConfig', 'TrainMcnConfig',

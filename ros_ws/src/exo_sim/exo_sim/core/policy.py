@@ -3,7 +3,8 @@
 Files in a policy folder (``models/human_policy/``):
 ``policy_card.json`` (architecture, activation, obs normalization, obs/action names, training
 info) and ``policy.safetensors`` (tensors ``layers.<i>.weight`` (out, in), ``layers.<i>.bias``,
-float32, hidden layers then the action layer). Nothing is unpickled.
+float32, hidden layers then the action layer). Nothing is unpickled; the card carries the
+weights' sha256 (files written and read by :mod:`exo_controller.core.mlp_folder`).
 
 Inference: ``obs_n = clip((obs - obs_mean) / sqrt(obs_var + 1e-8), -clip_obs, clip_obs)``,
 hidden = activation(W obs_n + b) per hidden layer, action = clip(W h + b, -1, 1) (the mean of
@@ -12,20 +13,22 @@ the Gaussian PPO policy, i.e. deterministic).
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import numpy as np
-from safetensors.numpy import load_file, save_file
 
+from exo_controller.core.mlp_folder import card_value, layer_stack, load_mlp_folder, \
+    MlpFolderSpec, require_equal, save_mlp_folder
 from exo_sim.core.env import ACTION_NAMES, OBS_NAMES
-from exo_sim.core.errors import PolicyFileError
+from exo_sim.core.errors import ConfigError, PolicyFileError
 
 CARD_FILE = 'policy_card.json'
 WEIGHTS_FILE = 'policy.safetensors'
 POLICY_FORMAT_VERSION = 1
 _ACTIVATIONS = {'tanh': np.tanh, 'relu': lambda x: np.maximum(x, 0.0)}
+FOLDER_SPEC = MlpFolderSpec(kind='policy', card_file=CARD_FILE, weights_file=WEIGHTS_FILE,
+                            error=PolicyFileError)
 
 
 class WalkPolicy:
@@ -35,8 +38,8 @@ class WalkPolicy:
                  obs_mean: np.ndarray, obs_var: np.ndarray, clip_obs: float,
                  card: dict | None = None) -> None:
         if activation not in _ACTIVATIONS:
-            raise PolicyFileError(f'activation must be one of {sorted(_ACTIVATIONS)}, got '
-                                  f'{activation!r}')
+            raise ConfigError(f'activation must be one of {sorted(_ACTIVATIONS)}, got '
+                              f'{activation!r}')
         self.weights = [(np.asarray(w, np.float64), np.asarray(b, np.float64))
                         for w, b in weights]
         self.activation = activation
@@ -57,13 +60,10 @@ class WalkPolicy:
 
 def save_policy(folder: str | os.PathLike, policy: WalkPolicy, card_extra: dict) -> Path:
     """Write ``policy_card.json`` + ``policy.safetensors`` into ``folder`` (created)."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     tensors = {}
     for i, (w, b) in enumerate(policy.weights):
         tensors[f'layers.{i}.weight'] = np.ascontiguousarray(w, np.float32)
         tensors[f'layers.{i}.bias'] = np.ascontiguousarray(b, np.float32)
-    save_file(tensors, str(folder / WEIGHTS_FILE))
     card = {
         'format_version': POLICY_FORMAT_VERSION,
         'kind': 'exo_sim human control policy (HCN), deterministic PPO actor mean',
@@ -76,46 +76,64 @@ def save_policy(folder: str | os.PathLike, policy: WalkPolicy, card_extra: dict)
                               'clip': policy.clip_obs, 'epsilon': 1e-8},
         **card_extra,
     }
-    (folder / CARD_FILE).write_text(json.dumps(card, indent=2) + '\n')
-    return folder
+    return save_mlp_folder(folder, FOLDER_SPEC, card, tensors)
 
 
 def load_policy(folder: str | os.PathLike) -> WalkPolicy:
-    """Load a policy folder; validates names and shapes against this code.
+    """Load a policy folder; validates the card and the tensors against this code.
 
-    :raises PolicyFileError: files missing, observation/action layout differs, bad shapes.
+    :raises PolicyFileError: (a :class:`~exo_controller.core.errors.ModelError`) files
+        missing, unreadable JSON, a card field missing, mistyped or differing from the code
+        (format version, observation/action names, architecture, normalization), missing or
+        misshaped tensors, weights that do not match the card's digest, non-finite weights.
+    :warns UnverifiedWeightsWarning: the card has no weights digest (loaded unchecked).
     """
-    folder = Path(folder)
-    card_path, w_path = folder / CARD_FILE, folder / WEIGHTS_FILE
-    for p in (card_path, w_path):
-        if not p.is_file():
-            raise PolicyFileError(f'{p}: missing (a policy folder holds {CARD_FILE} and '
-                                  f'{WEIGHTS_FILE})')
-    card = json.loads(card_path.read_text())
-    if card.get('format_version') != POLICY_FORMAT_VERSION:
-        raise PolicyFileError(f'{card_path}: format_version {card.get("format_version")}, '
-                              f'expected {POLICY_FORMAT_VERSION}')
-    for key, names in (('observation_names', OBS_NAMES), ('action_names', ACTION_NAMES)):
-        if card.get(key) != list(names):
-            raise PolicyFileError(f'{card_path}: {key} differ from the code: expected '
-                                  f'{list(names)}, found {card.get(key)}')
-    tensors = load_file(str(w_path))
-    n = len(card['architecture']['layer_sizes']) - 1
-    try:
-        weights = [(tensors[f'layers.{i}.weight'], tensors[f'layers.{i}.bias'])
-                   for i in range(n)]
-    except KeyError as err:
-        raise PolicyFileError(f'{w_path}: missing tensor {err}') from err
-    sizes = card['architecture']['layer_sizes']
-    for i, (w, b) in enumerate(weights):
-        if w.shape != (sizes[i + 1], sizes[i]) or b.shape != (sizes[i + 1],):
-            raise PolicyFileError(f'{w_path}: layer {i} has shape {w.shape}/{b.shape}, '
-                                  f'expected {(sizes[i + 1], sizes[i])}')
+    loaded = load_mlp_folder(folder, FOLDER_SPEC, check_card=_check_card,
+                             check_tensors=_check_tensors)
+    card = loaded.card
+    weights = layer_stack(loaded.tensors, card['architecture']['layer_sizes'],
+                          loaded.path / WEIGHTS_FILE, FOLDER_SPEC)
     norm = card['obs_normalization']
-    card['path'] = str(folder)  # in memory only: where this policy was loaded from
+    card['path'] = str(loaded.path)  # in memory only: where this policy was loaded from
     return WalkPolicy(weights, activation=card['architecture']['activation'],
-                      obs_mean=np.array(norm['mean']), obs_var=np.array(norm['var']),
+                      obs_mean=np.array(norm['mean'], np.float64),
+                      obs_var=np.array(norm['var'], np.float64),
                       clip_obs=float(norm['clip']), card=card)
+
+
+def _check_card(card: dict, card_path: Path) -> None:
+    require_equal(card, card_path, {'format_version': POLICY_FORMAT_VERSION,
+                                    'observation_names': list(OBS_NAMES),
+                                    'action_names': list(ACTION_NAMES)}, FOLDER_SPEC)
+    sizes = card_value(card, card_path, 'architecture.layer_sizes', list, FOLDER_SPEC)
+    if len(sizes) < 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0
+                                 for n in sizes) \
+            or sizes[0] != len(OBS_NAMES) or sizes[-1] != len(ACTION_NAMES):
+        raise PolicyFileError(str(card_path), 'card does not match the code',
+                              'architecture.layer_sizes',
+                              f'positive integers from {len(OBS_NAMES)} to {len(ACTION_NAMES)}',
+                              sizes)
+    activation = card_value(card, card_path, 'architecture.activation', str, FOLDER_SPEC)
+    if activation not in _ACTIVATIONS:
+        raise PolicyFileError(str(card_path), 'unknown activation', 'architecture.activation',
+                              sorted(_ACTIVATIONS), activation)
+    for key in ('mean', 'var'):
+        field = f'obs_normalization.{key}'
+        values = card_value(card, card_path, field, list, FOLDER_SPEC)
+        if len(values) != len(OBS_NAMES) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+                and (key == 'mean' or v >= 0) for v in values):
+            raise PolicyFileError(str(card_path), 'bad observation normalization', field,
+                                  f'{len(OBS_NAMES)} finite numbers'
+                                  + (' >= 0' if key == 'var' else ''), values)
+    clip = card_value(card, card_path, 'obs_normalization.clip', (int, float), FOLDER_SPEC)
+    if not (np.isfinite(clip) and clip > 0):
+        raise PolicyFileError(str(card_path), 'bad observation clip', 'obs_normalization.clip',
+                              'a finite number > 0', clip)
+
+
+def _check_tensors(tensors: dict[str, np.ndarray], card: dict, weights_path: Path) -> None:
+    layer_stack(tensors, card['architecture']['layer_sizes'], weights_path, FOLDER_SPEC)
 
 
 def average_policies(policies: list[WalkPolicy]) -> WalkPolicy:
@@ -125,18 +143,24 @@ def average_policies(policies: list[WalkPolicy]) -> WalkPolicy:
     the arithmetic means over ``policies`` (checkpoints of one training run, whose
     normalization statistics differ little); the returned policy has an empty card.
 
-    :raises PolicyFileError: fewer than one policy, or architectures or activations differ.
+    :raises ConfigError: no policy. :raises PolicyFileError: architectures, activations or
+        observation clips differ (naming the policy that differs from the first).
     """
     if not policies:
-        raise PolicyFileError('average_policies needs at least one policy')
+        raise ConfigError('average_policies needs at least one policy, got none')
     first = policies[0]
-    shapes = [(w.shape, b.shape) for w, b in first.weights]
+
+    def layout(p: WalkPolicy) -> dict:
+        return {'layer_shapes': [(w.shape, b.shape) for w, b in p.weights],
+                'activation': p.activation, 'clip_obs': p.clip_obs}
+
     for p in policies[1:]:
-        if [(w.shape, b.shape) for w, b in p.weights] != shapes or \
-                p.activation != first.activation or p.clip_obs != first.clip_obs:
-            raise PolicyFileError('policies to average differ in architecture, activation or '
-                                  f'observation clip: {p.card.get("path", "?")} vs '
-                                  f'{first.card.get("path", "?")}')
+        if layout(p) != layout(first):
+            raise PolicyFileError(p.card.get('path', '?'), 'policies to average differ in '
+                                  'architecture, activation or observation clip from '
+                                  f'{first.card.get("path", "?")}', 'architecture',
+                                  layout(first), layout(p))
+    shapes = layout(first)['layer_shapes']
     weights = [(np.mean([p.weights[i][0] for p in policies], axis=0),
                 np.mean([p.weights[i][1] for p in policies], axis=0))
                for i in range(len(shapes))]

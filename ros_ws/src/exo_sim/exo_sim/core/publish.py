@@ -12,19 +12,9 @@ import json
 from pathlib import Path
 import shutil
 
+from exo_controller.core.mlp_folder import environment_versions
 from exo_sim.core.errors import PolicyFileError
 from exo_sim.core.policy import CARD_FILE, load_policy, WEIGHTS_FILE
-
-
-def _versions() -> dict:
-    import gymnasium
-    import mujoco
-    import numpy
-    import stable_baselines3
-    import torch
-    return {'mujoco': mujoco.__version__, 'stable_baselines3': stable_baselines3.__version__,
-            'torch': torch.__version__, 'gymnasium': gymnasium.__version__,
-            'numpy': numpy.__version__}
 
 
 def read_training_logs(log_paths: list[Path], up_to_steps: int | None = None) -> list[dict]:
@@ -37,7 +27,7 @@ def read_training_logs(log_paths: list[Path], up_to_steps: int | None = None) ->
     for path in log_paths:
         new = list(csv.DictReader(open(path))) if Path(path).is_file() else []
         if not new:
-            raise PolicyFileError(f'{path}: no training log')
+            raise PolicyFileError(str(path), 'no training log')
         first = int(new[0]['steps'])
         rows = [r for r in rows if int(r['steps']) < first] + new
     if up_to_steps is not None:
@@ -68,7 +58,7 @@ def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | No
     steps = card.get('training', {}).get('steps') if policy_dir is not None else None
     rows = read_training_logs(logs, steps)
     if not rows:
-        raise PolicyFileError(f'{logs[-1]}: no training log rows')
+        raise PolicyFileError(str(logs[-1]), 'no training log rows')
     wall_s = 0.0
     prev = 0.0
     for r in rows:  # wall_s restarts at 0 in each resumed job
@@ -86,7 +76,7 @@ def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | No
         'log_file': ', '.join(str(p) for p in logs) + ' (not committed)',
         'hardware': '1 CPU core (shared 2-core machine), torch 1 thread',
     })
-    card['versions'] = _versions()
+    card['versions'] = environment_versions()
     card['licence_note'] = ('imitates Schwartz 2008 normative gait (CC-BY-SA, '
                             'data/schwartz2008/README.md)')
     if table is not None:
