@@ -134,8 +134,8 @@ def _run_average(args) -> int:
         policies = [load_policy(f) for f in args.policies]
         ranges = {tuple(p.card.get('speed_input_range_mps', ())) for p in policies}
         if len(ranges) > 1:
-            raise PolicyFileError(f'the policies were trained with different speed-input '
-                                  f'ranges: {sorted(ranges)}')
+            raise PolicyFileError(', '.join(args.policies), 'trained with different '
+                                  f'speed-input ranges: {sorted(ranges)}')
         avg = average_policies(policies)
     except PolicyFileError as err:
         print(f'average-policy: {err}', file=sys.stderr)

@@ -31,12 +31,9 @@ network is the plain :class:`~exo_controller.core.network.EcnMlp` on raw feature
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-import hashlib
 import json
 import math
-import os
 from pathlib import Path
-import platform
 import time
 from typing import Callable
 
@@ -44,6 +41,7 @@ import numpy as np
 import torch
 
 from exo_controller.core.features import MAX_TORQUE_NM
+from exo_controller.core.mlp_folder import environment_versions, file_sha256
 from exo_controller.core.model_io import MODEL_NAMES, save_model
 from exo_controller.core.network import EcnMlp, make_network, NumpyEcn
 from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, EpisodeData,
@@ -165,15 +163,6 @@ def collection_stats(episodes: list[EpisodeData]) -> dict:
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in s.items()}
 
 
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex sha256 of a file."""
-    h = hashlib.sha256()
-    with open(path, 'rb') as f:
-        for chunk in iter(lambda: f.read(1 << 20), b''):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 @dataclass
 class TrainEcnResult:
     """What a run produced: the model folder, per-iteration log, final loss, wall time."""
@@ -185,12 +174,6 @@ class TrainEcnResult:
     wall_time_s: float = 0.0
     network: EcnMlp | None = None
     distillation: dict | None = None
-
-
-def _versions() -> dict:
-    import mujoco
-    return {'torch': torch.__version__, 'numpy': np.__version__, 'mujoco': mujoco.__version__,
-            'python': platform.python_version()}
 
 
 @dataclass
@@ -385,7 +368,7 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
         'distillation': result.distillation,
         'wall_time_s': result.wall_time_s,
         'hardware': '1 CPU thread (shared 2-core machine)',
-        'versions': _versions(),
+        'versions': environment_versions(),
     }
     save_model(cfg.out_dir, exported, name=MODEL_NAMES[cfg.terrain], terrain=cfg.terrain,
                training=training, metrics={},
