@@ -8,7 +8,7 @@
 The launch file of a pip-only install (``ros2 launch`` is not on PyPI): starts ecn_node (model
 M, one command per sample, reliable input), evaluator_node (writing metrics.json, table1.md,
 table1.csv and report.md into DIR), recorder_node (only with --record: the run as an MCAP
-bag OUT) and replay_node (BAG at R times real time) as ``ros2 run`` processes in the user's
+bag OUT, with the replay and recorder status topics; see docs/recording.md) and replay_node (BAG at R times real time) as ``ros2 run`` processes in the user's
 ROS_DOMAIN_ID, waits for discovery and for the replay and the evaluation to end, stops every
 node with SIGINT and prints a one-line summary. Node logs go to DIR/logs/<node>.log; progress
 goes to stderr.
@@ -80,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     from exo_eval.core.bags import read_trial_metadata
     from exo_eval.core.errors import ExoEvalError
     from exo_eval.launch import user_env
-    from exo_eval.pipeline import launch_replay, recorder_counts, ReplayLaunch
+    from exo_eval.pipeline import (launch_replay, recorder_counts, ReplayLaunch, STATUS_TOPICS,
+                                   TOPICS)
 
     try:
         trial = read_trial_metadata(args.bag)
@@ -112,7 +113,9 @@ def run(args: argparse.Namespace) -> int:
         rate=args.rate, record=args.record.resolve() if args.record is not None else None,
         env=user_env(), figures=args.figures, timeout_s=timeout_s,
         # replay_node publishes reliable: a reliable reader drops no sample
-        ecn_params={'sensor_qos': 'reliable'})
+        ecn_params={'sensor_qos': 'reliable'},
+        # the status topics too: docs/foxglove_layout.json shows them beside the signals
+        record_topics=tuple(TOPICS + STATUS_TOPICS))
     t0 = time.monotonic()
     print(f"ros-replay: {trial.get('subject')}/{trial.get('condition')} "
           f'({duration_s:.1f} s) with {model.path.name} at {args.rate:g}x', file=sys.stderr)

@@ -19,6 +19,8 @@ from typing import Callable
 from exo_eval.launch import NodeProcess, ros_env, wait_until
 
 TOPICS = ['joint_states', 'biomech/joint_moments', 'exo/torque_command']
+#: The nodes' JSON status topics (std_msgs/String), recorded by ``exo-eval ros-replay``.
+STATUS_TOPICS = ['replay/status', 'recorder/status']
 
 
 @dataclass
@@ -63,6 +65,7 @@ class ReplayLaunch:
     :param figures: the evaluator also draws figures.
     :param timeout_s: longest wait for each of replay_node and evaluator_node to exit, s.
     :param ecn_params: extra ecn_node parameters.
+    :param record_topics: what the recorder records.
     """
 
     bag: Path
@@ -77,6 +80,7 @@ class ReplayLaunch:
     figures: bool = False
     timeout_s: float = 120.0
     ecn_params: dict = field(default_factory=dict)
+    record_topics: tuple[str, ...] = tuple(TOPICS)
 
 
 def run_pipeline(bag: Path, models: Path, work: Path, *, rate: float, domain_id: int,
@@ -149,7 +153,8 @@ def launch_replay(launch: ReplayLaunch,
                                              'model_name': launch.model_name,
                                              'figures': launch.figures})
         if recording:
-            start('exo_eval', 'recorder_node', {'out': str(launch.record), 'topics': TOPICS,
+            start('exo_eval', 'recorder_node', {'out': str(launch.record),
+                                                'topics': list(launch.record_topics),
                                                 'status_period_s': 0.2})
         # evaluator and recorder subscribe when a publisher appears (QoS adapted to it): the
         # command topic has one once ecn_node is up; the replay waits for the rest itself.
