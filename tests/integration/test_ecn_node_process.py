@@ -186,3 +186,33 @@ def test_bad_model_exits_nonzero_naming_the_file(tmp_path, ros_domain, model_dir
     out = node.output()
     assert str(target) in out
     assert 'Traceback' not in out
+
+
+def test_integer_parameters_start_and_a_misspelt_one_is_named(tmp_path, ros_domain, model_dir):
+    node = start_ecn(tmp_path, ros_domain, model=str(model_dir), rate_hz=100, watchdog_s=1,
+                     watchdg_s=0.5)
+    try:
+        wait_until(lambda: "model 'ecn_test'" in node.output() or node.returncode is not None,
+                   60, what='ecn_node start')
+        out = node.output()
+        assert node.returncode is None, out
+        assert 'rate=100.0 Hz' in out, out
+        assert "'watchdg_s' is not a parameter of ecn_node" in out, out
+        assert "did you mean 'watchdog_s'?" in out, out
+    finally:
+        assert node.stop(signal.SIGINT) == 0, node.output()
+
+
+@pytest.mark.parametrize('params, words', [
+    ({'slew_rate_nm_s': -1.0}, ["'slew_rate_nm_s'", '>= 0']),
+    ({'rate_hz': 'fast'}, ["'rate_hz'", 'a number, not str']),
+])
+def test_bad_parameter_exits_2_without_traceback(tmp_path, ros_domain, model_dir, params,
+                                                  words):
+    node = start_ecn(tmp_path, ros_domain, model=str(model_dir), **params)
+    code = node.wait(60)
+    out = node.output()
+    assert code == 2, out
+    assert 'ecn_node: cannot start' in out and 'Traceback' not in out, out
+    for word in words:
+        assert word in out, out
