@@ -47,11 +47,48 @@ def _add_train(sub) -> None:
                         'beyond the curriculum (train.CORNER_RANGES; default 0)')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
+    add_scale_out_options(p, 'processes (or Ray actors) stepping the environments, at most '
+                          '--n-envs of them; the weights do not depend on it')
     p.set_defaults(func=_run_train)
+
+
+def add_scale_out_options(p, workers_help: str) -> None:
+    """Register ``--workers`` and ``--ray-address`` (docs/scaling.md) on a subcommand."""
+    p.add_argument('--workers', type=int, default=None,
+                   help=f'{workers_help} (default: the cores of this machine, or with '
+                   '--ray-address the CPUs of the cluster)')
+    p.add_argument('--ray-address', default=None, metavar='ADDRESS',
+                   help="run on a Ray cluster: HOST:PORT of its head, 'auto' (the cluster "
+                   "this machine joined) or 'local' (a Ray instance in this process)")
+
+
+def resolve_workers(args, command: str) -> int | None:
+    """``--workers``, or its default (cores; the cluster's CPUs with --ray-address).
+
+    :returns: the count, or None after printing a one-line error (the caller exits 2).
+    """
+    from exo_sim.core.errors import ConfigError
+    from exo_sim.core.parallel import available_cpus, check_ray_address, check_workers
+    try:
+        check_ray_address(args.ray_address)
+        if args.workers is not None:
+            return check_workers(args.workers, what='--workers')
+        if args.ray_address is None:
+            return available_cpus()
+        from exo_sim.core import ray_backend
+        ray_backend.connect(args.ray_address)
+        return ray_backend.cluster_cpus()
+    except ConfigError as exc:
+        print(f'{command}: {exc}', file=sys.stderr)
+        return None
 
 
 def _stop_on_sigterm(signum, frame) -> None:
     raise KeyboardInterrupt(f'signal {signum}')
+
+
+#: Times train-hcn resumes from its last checkpoint after losing an environment worker.
+WORKER_LOSS_RESUMES = 3
 
 
 def _run_train(args) -> int:
@@ -70,26 +107,42 @@ def _run_train(args) -> int:
               'speed_input_range_mps': tuple(args.speed_input_range),
               'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
                                   if args.late_slopes else None),
-              'corner_envs': args.corner_envs}
+              'corner_envs': args.corner_envs, 'ray_address': args.ray_address}
     # run size: the CI smoke's, or the options'
     size = ({'total_steps': 512, 'n_envs': 2, 'n_steps': 128, 'batch_size': 128, 'n_epochs': 2,
              'checkpoint_s': 1e9} if args.smoke else
             {'total_steps': args.steps, 'n_envs': args.n_envs, 'checkpoint_s': args.checkpoint_s})
+    from dataclasses import replace
     from exo_sim.core.errors import ConfigError
+    from exo_sim.core.parallel import WorkerLostError
+    workers = resolve_workers(args, 'train-hcn')
+    if workers is None:
+        return 2
     try:
-        cfg = TrainConfig(**common, **size)
+        cfg = TrainConfig(**common, **size, workers=workers)
     except ConfigError as exc:
         print(f'train-hcn: {exc}', file=sys.stderr)
         return 2
-    try:
-        train(cfg)
-    except ConfigError as exc:
-        print(f'train-hcn: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print('train-hcn: stopped; last checkpoint and policy_latest written', flush=True)
-        return 130
-    return 0
+    for attempt in range(WORKER_LOSS_RESUMES + 1):
+        try:
+            train(cfg)
+            return 0
+        except ConfigError as exc:
+            print(f'train-hcn: {exc}', file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print('train-hcn: stopped; last checkpoint and policy_latest written', flush=True)
+            return 130
+        except WorkerLostError as exc:
+            if attempt == WORKER_LOSS_RESUMES:
+                print(f'train-hcn: {exc}; gave up after {attempt} resumes (the last '
+                      'checkpoint is written: rerun with --resume)', file=sys.stderr)
+                return 1
+            # train() wrote a checkpoint on the way out; new workers continue from it
+            print(f'train-hcn: {exc}; resuming from the last checkpoint ({attempt + 1} of '
+                  f'{WORKER_LOSS_RESUMES})', flush=True)
+            cfg = replace(cfg, resume=True)
+    return 1
 
 
 def _add_publish(sub) -> None:

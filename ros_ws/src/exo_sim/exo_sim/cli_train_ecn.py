@@ -4,6 +4,8 @@ Examples::
 
     exo-sim train-ecn --terrain level --out models/ecn_level --log runs/ecn/level
     exo-sim train-ecn --terrain incline_5 --out /tmp/ecn --smoke      # CI, < 30 s
+    # a grid of runs (terrains x seeds), each in <out>/<terrain>_seed<seed>/ (ecn_grid.py)
+    exo-sim train-ecn --terrain all --seeds 0,3 --out runs/ecn_grid --ray-address auto
 """
 
 from __future__ import annotations
@@ -16,11 +18,18 @@ def add_parser(sub) -> None:
     """Register ``train-ecn``."""
     from exo_sim.core.ecn_dataset import TERRAIN_SLOPES_DEG
     p = sub.add_parser('train-ecn', help='train an ECN in the simulation (paper Eq. 2)')
-    p.add_argument('--terrain', required=True, choices=sorted(TERRAIN_SLOPES_DEG),
-                   help='terrain: level, incline_5/10 (+5/+10 deg), decline_5/10')
-    p.add_argument('--out', required=True, help='model folder to write (models/ecn_<terrain>)')
+    p.add_argument('--terrain', required=True,
+                   help=f"terrain: one of {', '.join(sorted(TERRAIN_SLOPES_DEG))} (level, "
+                   "+5/+10 deg, -5/-10 deg); several comma-separated, or 'all', for a grid")
+    p.add_argument('--seeds', default=None,
+                   help='comma-separated seeds for a grid of runs (terrains x seeds), each '
+                   'seed with its own ensemble SEED.. (default: --seed, one run per terrain)')
+    p.add_argument('--out', required=True,
+                   help='model folder to write (models/ecn_<terrain>); for a grid (several '
+                   'terrains or --seeds) the folder of the run folders <terrain>_seed<seed>/')
     p.add_argument('--log', default=None,
-                   help='run folder for iterations.jsonl and checkpoints (runs/ecn/<terrain>)')
+                   help='run folder for iterations.jsonl and checkpoints (runs/ecn/<terrain>); '
+                   'a grid run logs into its own run folder')
     p.add_argument('--iterations', type=int, default=6, help='max collect+fit iterations')
     p.add_argument('--episodes', type=int, default=10, help='episodes per iteration')
     p.add_argument('--episode-s', type=float, default=15.0, help='simulated s per episode')
@@ -54,13 +63,28 @@ def add_parser(sub) -> None:
     p.add_argument('--smoke', action='store_true',
                    help='CI smoke: 1 iteration, 2 episodes of 2 s, 200 Adam steps per '
                    'network, distillation on 1 episode with 100 steps')
+    from exo_sim.cli import add_scale_out_options
+    add_scale_out_options(p, 'processes collecting the episodes of a run, or for a grid the '
+                          'runs at once; the data do not depend on it')
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """Train; exit 0 on success, 2 on bad settings or an unreadable policy."""
+    from exo_sim.cli import resolve_workers
+    from exo_sim.core.ecn_grid import parse_seeds, parse_terrains
     from exo_sim.core.ecn_training import train_ecn, TrainEcnConfig
     from exo_sim.core.errors import ExoSimError
+    try:
+        terrains = parse_terrains(args.terrain)
+        seeds = parse_seeds(args.seeds) if args.seeds is not None else [args.seed]
+    except ExoSimError as err:
+        print(f'exo-sim train-ecn: {err}', file=sys.stderr)
+        return 2
+    grid = len(terrains) > 1 or args.seeds is not None
+    workers = resolve_workers(args, 'exo-sim train-ecn')
+    if workers is None:
+        return 2
     command = 'exo-sim train-ecn ' + ' '.join(shlex.quote(a) for a in sys.argv[2:]) \
         if len(sys.argv) > 2 and sys.argv[1] == 'train-ecn' else \
         f'exo-sim train-ecn --terrain {args.terrain} --out {args.out}'
@@ -78,12 +102,15 @@ def run(args) -> int:
                 dict(iterations=args.iterations, episodes=args.episodes,
                      episode_s=args.episode_s, fit_steps=args.fit_steps,
                      distill_episodes=args.distill_episodes, distill_steps=args.distill_steps))
-        cfg = TrainEcnConfig(terrain=args.terrain, out_dir=args.out, log_dir=args.log,
+        cfg = TrainEcnConfig(terrain=terrains[0], out_dir=args.out, log_dir=args.log,
                              policy=args.policy, extra_policies=tuple(args.extra_policy),
                              seed=args.seed, ensemble=args.ensemble,
                              hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                              target_lowpass_hz=args.target_lowpass_hz,
-                             input_noise=args.input_noise, command=command, **size)
+                             input_noise=args.input_noise, command=command, workers=workers,
+                             ray_address=args.ray_address, **size)
+        if grid:
+            return _run_grid(cfg, args, terrains, seeds, workers)
         result = train_ecn(cfg, progress=lambda line: print(line, flush=True))
     except ExoSimError as err:
         print(f'exo-sim train-ecn: {err}', file=sys.stderr)
@@ -96,4 +123,32 @@ def run(args) -> int:
           + (f', distilled (RMS error {result.distillation["rms_error_nm"]} N*m)'
              if result.distillation else '')
           + f', {result.wall_time_s:.0f} s -> {result.model_dir}', flush=True)
+    return 0
+
+
+def _run_grid(cfg, args, terrains: list[str], seeds: list[int], workers: int) -> int:
+    """Run the grid of ``cfg`` over terrains x seeds (exo_sim.core.ecn_grid); writes grid.json.
+
+    :raises ExoSimError: bad settings or a failed run.
+    """
+    import json
+    from pathlib import Path
+    import time
+    from exo_sim.core.ecn_grid import grid_jobs, run_grid
+    from exo_sim.core.runner import resolve_policy
+    resolve_policy(cfg.policy)  # an unreadable policy fails here once, not in every job
+    jobs = grid_jobs(cfg, args.out, terrains, seeds)
+    t0 = time.monotonic()
+    summaries = run_grid(jobs, workers=workers, ray_address=args.ray_address,
+                         progress=lambda line: print(line, flush=True))
+    wall_s = time.monotonic() - t0
+    out = Path(args.out)
+    (out / 'grid.json').write_text(json.dumps({
+        'terrains': terrains, 'seeds': seeds, 'workers': workers,
+        'ray_address': args.ray_address, 'wall_time_s': round(wall_s, 1),
+        'runs': summaries}, indent=2) + '\n')
+    print(f'train-ecn grid: {len(jobs)} runs ({len(terrains)} terrains x {len(seeds)} seeds) '
+          f'in {wall_s:.0f} s, {workers} worker(s)'
+          f"{', Ray ' + args.ray_address if args.ray_address else ''} -> {out / 'grid.json'}",
+          flush=True)
     return 0

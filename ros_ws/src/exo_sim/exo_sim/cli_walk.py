@@ -39,28 +39,59 @@ def add_parser(sub) -> None:
     t.add_argument('--no-speed-regulation', action='store_true',
                    help='give the policy the commanded speed unchanged (no outer speed loop)')
     t.add_argument('--out', required=True, help='output folder (table.json, table.md)')
+    from exo_sim.cli import add_scale_out_options
+    add_scale_out_options(t, 'walks run at once, each in its own process (or Ray task); the '
+                          'rows do not depend on it')
     t.set_defaults(func=run_table)
 
 
 def run_table(args) -> int:
-    """Run the walk table; writes table.json and table.md."""
+    """Run the walk table; writes table.json and table.md; exit 2 on bad settings."""
+    import time
+    from exo_sim.cli import resolve_workers
+    from exo_sim.core.errors import ExoSimError
     from exo_sim.core.runner import resolve_policy
     from exo_sim.core.walk import run_walk_table, walk_table_markdown
-    policy = resolve_policy(args.policy)
-    speeds = tuple(float(v) for v in args.speeds.split(','))
-    slopes = tuple(float(v) for v in args.slopes.split(','))
-    rows = run_walk_table(args.duration, policy=policy, ecn=args.ecn, speeds=speeds,
-                          slopes=slopes, speed_regulation=not args.no_speed_regulation,
-                          progress=lambda line: print(line, flush=True))
+    try:
+        speeds = tuple(float(v) for v in args.speeds.split(','))
+        slopes = tuple(float(v) for v in args.slopes.split(','))
+    except ValueError:
+        print(f'exo-sim walk-table: --speeds and --slopes must be comma-separated numbers, got '
+              f'{args.speeds!r} and {args.slopes!r}', file=sys.stderr)
+        return 2
+    workers = resolve_workers(args, 'exo-sim walk-table')
+    if workers is None:
+        return 2
+    from exo_controller.core.errors import ExoControllerError
+    from exo_sim.core.walk import make_ecn_controller
+    if args.ecn is not None:
+        try:  # once here: a bad model is one message, not one failure per worker
+            make_ecn_controller(args.ecn)
+        except ExoControllerError as err:
+            print(f'exo-sim walk-table: cannot load ECN {args.ecn!r}: {err}', file=sys.stderr)
+            return 2
+    t0 = time.monotonic()
+    try:
+        policy = resolve_policy(args.policy)
+        rows = run_walk_table(args.duration, policy=policy, ecn=args.ecn, speeds=speeds,
+                              slopes=slopes, speed_regulation=not args.no_speed_regulation,
+                              progress=lambda line: print(line, flush=True), workers=workers,
+                              ray_address=args.ray_address)
+    except ExoSimError as err:
+        print(f'exo-sim walk-table: {err}', file=sys.stderr)
+        return 2
+    wall_s = time.monotonic() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / 'table.json').write_text(json.dumps({
         'duration_s': args.duration, 'policy': policy.card.get('path') if policy else None,
         'ecn': args.ecn, 'speed_regulation': not args.no_speed_regulation,
+        'workers': workers, 'ray_address': args.ray_address, 'wall_time_s': round(wall_s, 1),
         'rows': rows}, indent=2) + '\n')
     md = walk_table_markdown(rows, args.duration)
     (out / 'table.md').write_text(md)
-    print(md.strip().splitlines()[-1])
+    print(md.strip().splitlines()[-1] + f' ({len(rows)} walks in {wall_s:.1f} s, {workers} '
+          f"worker(s){', Ray ' + args.ray_address if args.ray_address else ''})")
     return 0
 
 

@@ -258,3 +258,39 @@ def collect_episode(spec: EpisodeSpec, policy: WalkPolicy | None, ecn: EcnPolicy
     return EpisodeData(spec=spec, features=feats, tau_d_nm=tau_d, total_nm=total,
                        exo_nm=exo_t, falls=falls, time_walked_s=round(steps_done * dt, 3),
                        segments=seg_lengths)
+
+
+@dataclass(frozen=True)
+class CollectJob:
+    """One episode to collect: its spec, the human policy, the ECN (None = zero torque)."""
+
+    spec: EpisodeSpec
+    policy: WalkPolicy | None
+    ecn: EcnPolicy | None
+    target_lowpass_hz: float | None = None
+
+
+def collect_job(job: CollectJob) -> EpisodeData:
+    """:func:`collect_episode` of one :class:`CollectJob` (a picklable job function)."""
+    return collect_episode(job.spec, job.policy, job.ecn,
+                           target_lowpass_hz=job.target_lowpass_hz)
+
+
+def collect_episodes(specs: list[EpisodeSpec], policies: list[WalkPolicy | None],
+                     ecn: EcnPolicy | None, *, target_lowpass_hz: float | None = None,
+                     workers: int = 1, ray_address: str | None = None,
+                     progress: Callable[[int, EpisodeData], None] | None = None
+                     ) -> list[EpisodeData]:
+    """Collect the episodes of ``specs``; episode ``e`` walks with ``policies[e % len]``.
+
+    The episodes run in ``workers`` processes, or as Ray tasks with ``ray_address``
+    (:func:`exo_sim.core.parallel.map_jobs`); each episode is a pure function of its spec,
+    policy and ECN, so the list (in spec order) is the same whatever runs it. ``progress(e,
+    episode)`` is called as each one finishes (completion order). The ECN must be picklable
+    (:class:`~exo_controller.core.network.NumpyEcn` and means of them are).
+    """
+    from exo_sim.core.parallel import map_jobs
+    jobs = [CollectJob(spec=spec, policy=policies[e % len(policies)], ecn=ecn,
+                       target_lowpass_hz=target_lowpass_hz) for e, spec in enumerate(specs)]
+    return map_jobs(collect_job, jobs, workers=workers, ray_address=ray_address,
+                    on_result=progress)

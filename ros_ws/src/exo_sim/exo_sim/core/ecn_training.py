@@ -44,12 +44,13 @@ from exo_controller.core.features import MAX_TORQUE_NM
 from exo_controller.core.mlp_folder import environment_versions, file_sha256
 from exo_controller.core.model_io import MODEL_NAMES, save_model
 from exo_controller.core.network import EcnMlp, make_network, NumpyEcn
-from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, EpisodeData,
+from exo_sim.core.ecn_dataset import (collect_episodes, draw_episode_specs, EpisodeData,
                                       mirror, TERRAIN_SLOPES_DEG)
 from exo_sim.core.ecn_distill import distill_ecn, DistillConfig, MeanEcn
 from exo_sim.core.ecn_fit import (evaluate_loss, fit_ecn, fold_scaler, InputScaler,
                                   normalized_target, W_REG)
 from exo_sim.core.errors import ConfigError
+from exo_sim.core.parallel import check_ray_address, check_workers
 from exo_sim.core.runner import resolve_policy
 from exo_sim.core.sensors import PELVIS_TILT_RAD
 
@@ -85,6 +86,10 @@ class TrainEcnConfig:
     :param distill_episodes: episodes of the distillation stage (:mod:`ecn_distill`); 0 = none
         (the trained network is shipped; needs ``ensemble`` = 1).
     :param distill_steps: Adam steps of the student fit.
+    :param workers: processes collecting the episodes of an iteration (1 = this process); the
+        data do not depend on it (:func:`~exo_sim.core.ecn_dataset.collect_episodes`).
+    :param ray_address: collect the episodes as Ray tasks on this cluster ('local', 'auto' or
+        HOST:PORT); None = no Ray.
     """
 
     terrain: str
@@ -110,8 +115,12 @@ class TrainEcnConfig:
     distill_episodes: int = 30
     distill_steps: int = 6000
     command: str = ''
+    workers: int = 1
+    ray_address: str | None = None
 
     def __post_init__(self) -> None:
+        check_workers(self.workers)
+        check_ray_address(self.ray_address)
         if self.terrain not in TERRAIN_SLOPES_DEG:
             raise ConfigError(f'terrain must be one of {sorted(TERRAIN_SLOPES_DEG)}, got '
                               f'{self.terrain!r}')
@@ -209,14 +218,17 @@ def _train_member(cfg: TrainEcnConfig, seed: int, pool: list, slope: float,
         specs = draw_episode_specs(cfg.episodes, slope_deg=slope, duration_s=cfg.episode_s,
                                    seed=seed * 1000 + it,
                                    hip_offset_range_rad=cfg.hip_offset_range_rad)
-        episodes = []
-        for e, spec in enumerate(specs):
-            episodes.append(collect_episode(spec, pool[e % len(pool)], current,
-                                            target_lowpass_hz=cfg.target_lowpass_hz))
+        def report(e: int, episode: EpisodeData, it: int = it) -> None:
+            spec = episode.spec
             progress(f'{tag} iter {it} episode {e + 1}/{len(specs)}: '
                      f'{spec.speed_mps:.2f} m/s, {spec.mass_kg:.1f} kg, delay '
-                     f'{spec.delay_s * 1000:.0f} ms, {len(episodes[-1].features)} samples, '
-                     f'falls {episodes[-1].falls}')
+                     f'{spec.delay_s * 1000:.0f} ms, {len(episode.features)} samples, '
+                     f'falls {episode.falls}')
+
+        episodes = collect_episodes(specs, pool, current,
+                                    target_lowpass_hz=cfg.target_lowpass_hz,
+                                    workers=cfg.workers, ray_address=cfg.ray_address,
+                                    progress=report)
         stats = collection_stats(episodes)
         t_collect = time.perf_counter() - t_it
         x_new = np.concatenate([e.features for e in episodes])

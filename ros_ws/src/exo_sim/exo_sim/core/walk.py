@@ -8,6 +8,7 @@ its command goes through the simulator's actuation delay line before it is appli
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 import time
 from typing import Callable
 
@@ -136,43 +137,86 @@ TABLE_SPEEDS_MPS = (0.65, 1.2, 2.0)
 TABLE_SLOPES_DEG = (-10.0, -5.0, 0.0, 5.0, 10.0)
 
 
+@dataclass(frozen=True)
+class TableWalk:
+    """One walk of the walk table: body name, height m, mass kg, speed m/s, slope deg,
+    simulated duration s, human policy (None = reference PD only), ECN model (None = exo off).
+    """
+
+    body: str
+    height_m: float
+    mass_kg: float
+    speed_mps: float
+    slope_deg: float
+    duration_s: float
+    policy: WalkPolicy | None
+    ecn: str | None = None
+    speed_regulation: bool = True
+
+
+def table_walks(duration_s: float, *, policy: WalkPolicy | None, ecn: str | None = None,
+                speeds=TABLE_SPEEDS_MPS, slopes=TABLE_SLOPES_DEG, bodies=None,
+                speed_regulation: bool = True) -> list[TableWalk]:
+    """The walks of the table in row order: bodies, then speeds, then slopes."""
+    return [TableWalk(body=body, height_m=height, mass_kg=mass, speed_mps=speed,
+                      slope_deg=slope, duration_s=duration_s, policy=policy, ecn=ecn,
+                      speed_regulation=speed_regulation)
+            for body, (height, mass) in (bodies or TABLE_BODIES).items()
+            for speed in speeds for slope in slopes]
+
+
+def walk_table_row(walk: TableWalk) -> dict:
+    """Walk one table entry (seed 0, deterministic); its row (keys: :func:`run_walk_table`)."""
+    cfg = WalkConfig(speed_mps=walk.speed_mps, slope_deg=walk.slope_deg,
+                     height_m=walk.height_m, mass_kg=walk.mass_kg,
+                     speed_regulation=walk.speed_regulation)
+    s = run_walk(cfg, walk.duration_s, policy=walk.policy, ecn=walk.ecn).summary
+    return {'body': walk.body, 'height_m': walk.height_m, 'mass_kg': walk.mass_kg,
+            'speed_mps': walk.speed_mps, 'slope_deg': walk.slope_deg, 'fell': s['fell'],
+            'time_walked_s': s['time_walked_s'],
+            'mean_speed_mps': s['mean_speed_mps'],
+            'speed_error_fraction': s.get('speed_error_fraction'),
+            'speed_input_mean_mps': s['speed_input_mean_mps'],
+            'real_time_factor': s['real_time_factor'],
+            'pelvis_assist_force_max_n': s['pelvis_assist_force_max_n'],
+            'hip_r_moment_r': s['reference_correlation'].get('hip_r'),
+            'knee_r_moment_r': s['reference_correlation'].get('knee_r'),
+            'hip_r_angle_r': s['reference_correlation'].get('hip_r_angle'),
+            'knee_r_angle_r': s['reference_correlation'].get('knee_r_angle')}
+
+
 def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | None = None,
                    speeds=TABLE_SPEEDS_MPS, slopes=TABLE_SLOPES_DEG, bodies=None,
                    speed_regulation: bool = True,
-                   progress: Callable[[str], None] | None = None) -> list[dict]:
+                   progress: Callable[[str], None] | None = None, workers: int = 1,
+                   ray_address: str | None = None) -> list[dict]:
     """Walk every (body, speed, slope) of the issue's target table; one row dict per walk.
 
-    ``speed_regulation``: see :class:`~exo_sim.core.runner.WalkConfig`.
+    ``speed_regulation``: see :class:`~exo_sim.core.runner.WalkConfig`. The walks run in
+    ``workers`` processes, or as Ray tasks with ``ray_address``
+    (:func:`exo_sim.core.parallel.map_jobs`); the rows come back in table order and are the
+    same whatever runs them, except ``real_time_factor`` (wall time). ``progress`` gets one
+    line per walk as it finishes. An ECN folder given by a relative path is resolved here, so
+    that workers elsewhere find it.
 
     Row keys: body, height_m, mass_kg, speed_mps, slope_deg, fell, time_walked_s,
     mean_speed_mps, speed_error_fraction, real_time_factor, hip_r / knee_r moment and angle
     correlations with the reference.
     """
-    rows = []
-    for body, (height, mass) in (bodies or TABLE_BODIES).items():
-        for speed in speeds:
-            for slope in slopes:
-                cfg = WalkConfig(speed_mps=speed, slope_deg=slope, height_m=height,
-                                 mass_kg=mass, speed_regulation=speed_regulation)
-                s = run_walk(cfg, duration_s, policy=policy, ecn=ecn).summary
-                row = {'body': body, 'height_m': height, 'mass_kg': mass, 'speed_mps': speed,
-                       'slope_deg': slope, 'fell': s['fell'],
-                       'time_walked_s': s['time_walked_s'],
-                       'mean_speed_mps': s['mean_speed_mps'],
-                       'speed_error_fraction': s.get('speed_error_fraction'),
-                       'speed_input_mean_mps': s['speed_input_mean_mps'],
-                       'real_time_factor': s['real_time_factor'],
-                       'pelvis_assist_force_max_n': s['pelvis_assist_force_max_n'],
-                       'hip_r_moment_r': s['reference_correlation'].get('hip_r'),
-                       'knee_r_moment_r': s['reference_correlation'].get('knee_r'),
-                       'hip_r_angle_r': s['reference_correlation'].get('hip_r_angle'),
-                       'knee_r_angle_r': s['reference_correlation'].get('knee_r_angle')}
-                rows.append(row)
-                if progress is not None:
-                    progress(f"{body} {speed} m/s {slope:+.0f} deg: walked "
-                             f"{row['time_walked_s']:.1f} s, fell={row['fell']}, mean speed "
-                             f"{row['mean_speed_mps']:.2f} m/s")
-    return rows
+    from exo_sim.core.parallel import map_jobs
+    if ecn is not None and Path(ecn).is_dir():
+        ecn = str(Path(ecn).resolve())
+    walks = table_walks(duration_s, policy=policy, ecn=ecn, speeds=speeds, slopes=slopes,
+                        bodies=bodies, speed_regulation=speed_regulation)
+
+    def report(_index: int, row: dict) -> None:
+        if progress is not None:
+            progress(f"{row['body']} {row['speed_mps']} m/s {row['slope_deg']:+.0f} deg: walked "
+                     f"{row['time_walked_s']:.1f} s, fell={row['fell']}, mean speed "
+                     f"{row['mean_speed_mps']:.2f} m/s")
+
+    return map_jobs(walk_table_row, walks, workers=workers, ray_address=ray_address,
+                    on_result=report)
 
 
 #: A walk tracks its command when the mean speed is within this fraction of it (issue 4).
