@@ -6,6 +6,12 @@ input used, plus ``output_delay_s``) at ``rate_hz`` (trigger=timer) or once per 
 (trigger=message), and optionally std_msgs/Float64MultiArray on ``commands_topic`` for
 ros2_control's forward_command_controller. All control logic is in
 :class:`exo_controller.core.controller.EcnController`.
+
+Watchdog: the command is zero at the latest ``watchdog_s`` after the newest fresh sample (see
+the controller), in timer mode on the next tick, in message mode from a timer restarted by every
+fresh sample (one zero, stamped with the node clock). A message whose joint names cannot be
+mapped (a joint missing, a name repeated, too few values) is bad input: zero torque; each kind
+of problem is logged once, at most one line per second.
 """
 
 from __future__ import annotations
