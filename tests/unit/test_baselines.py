@@ -16,7 +16,8 @@ from exo_eval.cli import main
 from exo_eval.core import baselines, report
 from exo_eval.core.bags import write_trial
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.evaluate import build_metrics_document, evaluate_trials
+from exo_eval.core.document import build_metrics_document
+from exo_eval.core.evaluate import evaluate_trials
 from exo_eval.core.normative import normative_trial
 
 REPO = Path(__file__).resolve().parents[2]

@@ -10,7 +10,8 @@ from exo_controller.core.model_io import load_model, save_model
 from exo_controller.core.network import make_network
 
 from exo_eval import cli
-from exo_eval.core import evaluate as ev, metrics
+from exo_eval.core import (conditions, document, errors, evaluate as ev, metrics, records,
+                           report)
 from exo_eval.core.bags import write_trial
 from exo_eval.core.inference import delay_torque, predict_torque_nm
 from exo_eval.core.synthetic import synthetic_trial
@@ -43,8 +44,8 @@ def test_gt_equal_to_scaled_network_output_gives_xcorr_one(model):
     trial = synthetic_trial('S01', 1.2, duration_s=6.0, mass_kg=80.0, seed=1)
     pred = predict_torque_nm(model, trial)
     gt = 0.7 * pred / trial.mass_kg           # N*m -> N*m/kg, and a different amplitude
-    rec = ev.evaluate_trial(with_moment(trial, gt), pred, model_name='ecn_level', delay_s=0.0)
-    for key in ev.XCORR_KEYS:
+    rec = records.evaluate_trial(with_moment(trial, gt), pred, model_name='ecn_level', delay_s=0.0)
+    for key in conditions.XCORR_KEYS:
         assert rec['xcorr'][key] == pytest.approx(1.0, abs=1e-6)
         assert rec['xcorr_peak'][key] == {'r': pytest.approx(1.0, abs=1e-6), 'lag_s': 0.0}
     for joint in ('hip', 'knee'):
@@ -59,9 +60,9 @@ def test_gt_equal_to_scaled_network_output_gives_xcorr_one(model):
 def test_power_is_per_kg(model):
     trial = synthetic_trial('S01', 1.2, duration_s=4.0, mass_kg=50.0, seed=2)
     pred = predict_torque_nm(model, trial)
-    rec = ev.evaluate_trial(trial, pred, model_name='ecn_level', delay_s=0.0)
-    heavy = ev.evaluate_trial(dataclasses.replace(trial, mass_kg=100.0), pred,
-                              model_name='ecn_level', delay_s=0.0)
+    rec = records.evaluate_trial(trial, pred, model_name='ecn_level', delay_s=0.0)
+    heavy = records.evaluate_trial(dataclasses.replace(trial, mass_kg=100.0), pred,
+                                   model_name='ecn_level', delay_s=0.0)
     p = pred[3:, 0] / 50.0 * trial.velocity_rad_s[3:, 0]
     mp = rec['power_by_joint']['hip_flexion_l']['pred']['MP']
     assert mp == pytest.approx(p.mean(), abs=1e-6)
@@ -77,25 +78,25 @@ def test_torque_delay_semantics(model):
     pred = predict_torque_nm(model, trial)
     gt = delay_torque(pred, 0.05) / trial.mass_kg
     trial = with_moment(trial, gt)
-    rec0, rec5 = ev.evaluate_trial_batch(trial, [pred, delay_torque(pred, 0.05)],
-                                         model_name='ecn_level', delays_s=[0.0, 0.05])
+    rec0, rec5 = records.evaluate_trial_batch(trial, [pred, delay_torque(pred, 0.05)],
+                                              model_name='ecn_level', delays_s=[0.0, 0.05])
     assert rec0['xcorr_peak']['hip_torque']['lag_s'] == pytest.approx(-0.05)
     assert rec0['xcorr_peak']['hip_torque']['r'] == pytest.approx(1.0, abs=1e-6)
     assert rec0['xcorr']['hip_torque'] < 0.999
     assert rec5['xcorr']['hip_torque'] == pytest.approx(1.0, abs=1e-6)
     assert rec5['delay_s'] == 0.05 and rec5['coverage'] == 1.0
-    single = ev.evaluate_trial(trial, delay_torque(pred, 0.05), model_name='ecn_level',
-                               delay_s=0.05)
+    single = records.evaluate_trial(trial, delay_torque(pred, 0.05), model_name='ecn_level',
+                                    delay_s=0.05)
     assert single == rec5
 
 
 def test_missing_commands_flag_incomplete(model):
     trial = synthetic_trial('S03', 1.2, duration_s=6.0, seed=4, nan_run=(100, 130))
     pred = predict_torque_nm(model, trial)
-    full = ev.evaluate_trial(trial, pred, model_name='ecn_level', delay_s=0.0)
+    full = records.evaluate_trial(trial, pred, model_name='ecn_level', delay_s=0.0)
     assert full['incomplete'] is False and full['coverage'] == 1.0
     pred[200:300] = np.nan                                    # 100 of 597 samples missing
-    rec = ev.evaluate_trial(trial, pred, model_name='ecn_level', delay_s=0.0)
+    rec = records.evaluate_trial(trial, pred, model_name='ecn_level', delay_s=0.0)
     assert rec['incomplete'] is True
     assert 0.8 < rec['coverage'] < 0.85
     assert all(v is not None for v in rec['xcorr'].values())
@@ -108,15 +109,15 @@ def test_missing_commands_flag_incomplete(model):
         assert rec['power']['knee']['gt'][q] == pytest.approx(getattr(gt_s, attr), abs=1e-6)
         assert rec['power']['knee']['pred'][q] == pytest.approx(getattr(pred_s, attr), abs=1e-6)
     json.dumps(rec, allow_nan=False)                          # JSON-ready, no NaN
-    with pytest.raises(ev.ExoEvalError):
-        ev.evaluate_trial(trial, pred[:10], model_name='ecn_level', delay_s=0.0)
+    with pytest.raises(errors.ExoEvalError):
+        records.evaluate_trial(trial, pred[:10], model_name='ecn_level', delay_s=0.0)
 
 
 def test_model_role_and_selection():
-    assert ev.model_role('level_1.2', 'ecn_level') == 'matched'
-    assert ev.model_role('incline_5', 'ecn_incline_5') == 'matched'
-    assert ev.model_role('decline_10', 'ecn_level') == 'mismatch'
-    assert ev.model_role('level_1.2', 'ecn_incline_5') == 'forced'
+    assert conditions.model_role('level_1.2', 'ecn_level') == 'matched'
+    assert conditions.model_role('incline_5', 'ecn_incline_5') == 'matched'
+    assert conditions.model_role('decline_10', 'ecn_level') == 'mismatch'
+    assert conditions.model_role('level_1.2', 'ecn_incline_5') == 'forced'
     ramp = synthetic_trial('S', None, 5.0, duration_s=1.0)
     assert ev.models_for_trial(ramp, forced=None, mismatch=True) == ['ecn_incline_5',
                                                                      'ecn_level']
@@ -125,10 +126,11 @@ def test_model_role_and_selection():
 
 def fake_record(subject, condition, value, environment='level', delay=0.0, model='ecn_level'):
     return {'subject': subject, 'condition': condition, 'environment': environment,
-            'model': model, 'model_role': ev.model_role(condition, model), 'delay_s': delay,
+            'model': model, 'model_role': conditions.model_role(condition, model),
+            'delay_s': delay,
             'incomplete': False,
-            'xcorr': {k: value for k in ev.XCORR_KEYS},
-            'xcorr_peak': {k: {'r': value, 'lag_s': 0.01} for k in ev.XCORR_KEYS},
+            'xcorr': {k: value for k in conditions.XCORR_KEYS},
+            'xcorr_peak': {k: {'r': value, 'lag_s': 0.01} for k in conditions.XCORR_KEYS},
             'power': {j: {w: {'MP': value, 'MPP': value, 'MNP': 0.0} for w in ('pred', 'gt')}
                       for j in ('hip', 'knee')}}
 
@@ -137,7 +139,7 @@ def test_aggregation_per_condition_and_environment():
     records = [fake_record('A', 'level_1.2', 0.5), fake_record('B', 'level_1.2', 0.7),
                fake_record('A', 'level_0.6', 0.2),
                fake_record('A', 'incline_5', 0.9, 'incline', model='ecn_incline_5')]
-    doc = ev.build_metrics_document(records)
+    doc = document.build_metrics_document(records)
     assert [(t['condition'], t['subject']) for t in doc['trials']] == [
         ('level_0.6', 'A'), ('level_1.2', 'A'), ('level_1.2', 'B'), ('incline_5', 'A')]
     lvl = [e for e in doc['table'] if e['condition'] == 'level_1.2'][0]
@@ -159,7 +161,7 @@ def test_table1_layout_marks_missing_conditions():
     records = [fake_record('A', 'level_1.2', 0.5), fake_record('B', 'level_1.2', 0.7),
                fake_record('A', 'decline_10', 0.25, 'decline', model='ecn_decline_10'),
                fake_record('A', 'decline_10', 0.1, 'decline', model='ecn_level')]
-    doc = ev.build_metrics_document(records)
+    doc = document.build_metrics_document(records)
     md = report.table1_markdown(doc)
     hip_row = [line for line in md.splitlines() if line.startswith('| Hip torque')]
     # ours (a), paper (a), ours (b), paper (b), mismatch
@@ -176,9 +178,9 @@ def test_table1_layout_marks_missing_conditions():
 
 def run_offline(trials, models_dir, out, delays=(0.0, 0.1)):
     result = ev.evaluate_trials(trials, models_dir=models_dir, delays_s=delays, mismatch=True)
-    doc = ev.build_metrics_document(result.records, models=result.models,
+    doc = document.build_metrics_document(result.records, models=result.models,
                                     skipped=result.skipped, settings={'delays': list(delays)})
-    ev.write_outputs(doc, out, profiles=result.profiles)
+    report.write_outputs(doc, out, profiles=result.profiles)
     return result, doc
 
 
@@ -238,7 +240,7 @@ def test_cli_evaluate_end_to_end(tmp_path, bag_dir, models_dir, capsys):
     assert doc['skipped'][0]['model'] == 'ecn_decline_5'
     # the bag round trip gives the same numbers as the in-memory trial
     mem = synthetic_trial('BT02', 1.2, duration_s=5.0, seed=1)
-    direct = ev.evaluate_trial(mem, predict_torque_nm(load_model(models_dir / 'ecn_level'),
+    direct = records.evaluate_trial(mem, predict_torque_nm(load_model(models_dir / 'ecn_level'),
                                                       mem),
                                model_name='ecn_level', delay_s=0.0)
     assert doc['trials'][0] == direct

@@ -2,7 +2,7 @@
 
 - :func:`exo_eval.core.metrics.lagged_sums` (prefix-sum and FFT paths) against a loop over the
   pairs of every row and lag: all six sums within 1e-12 relative to the sums' scale;
-- :func:`exo_eval.core.evaluate.batch_arrays` (what the trial records are built from) against
+- :func:`exo_eval.core.metrics.batch_arrays` (what the trial records are built from) against
   a per-delay, per-column brute force with ``np.corrcoef`` and :func:`metrics.power_stats` on
   explicitly concatenated samples: coefficients and powers within 1e-12, lags, counts and
   coverage exactly;
@@ -21,7 +21,7 @@ from exo_controller.core.model_io import load_model, save_model
 from exo_controller.core.network import make_network
 from exo_controller.core.safety import clamp_torque
 
-from exo_eval.core import evaluate as ev, inference, metrics
+from exo_eval.core import inference, metrics
 from exo_eval.core.synthetic import synthetic_trial
 
 TOL = 1e-12
@@ -192,7 +192,7 @@ def test_batch_arrays_equal_brute_force(model, nan_run):
     torque[300:310, 1] = np.nan                       # a few missing commands
     delays = (0.0, 0.05, 0.1, 0.15)
     preds = [inference.delay_torque(torque, d) for d in delays]
-    fast = ev.batch_arrays(trial, preds, delays_s=delays, max_lag_s=0.2)
+    fast = metrics.batch_arrays(trial, preds, delays_s=delays, max_lag_s=0.2)
     slow = brute_arrays(trial, preds, delays, 20)
     np.testing.assert_allclose(fast.r0, slow['r0'], rtol=0, atol=TOL)
     np.testing.assert_allclose(fast.peak, slow['peak'], rtol=0, atol=TOL)

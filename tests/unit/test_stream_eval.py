@@ -12,7 +12,8 @@ from exo_controller.core.network import make_network
 from exo_eval.core.alignment import StreamAligner
 from exo_eval.core.bags import stamps_ns
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.evaluate import evaluate_trial, write_outputs
+from exo_eval.core.records import evaluate_trial
+from exo_eval.core.report import write_outputs
 from exo_eval.core.inference import predict_torque_nm
 from exo_eval.core.stream_eval import evaluate_streams, METADATA_FIELDS
 from exo_eval.core.synthetic import synthetic_trial

@@ -14,8 +14,9 @@ message (and listed in metrics.json); if nothing could be evaluated the command 
 input (kept at 0.025 s). ``--baselines`` adds, beside the models, the simplest predictors a
 user would try (``baseline_ridge``: ridge regression of the 32 kinematic features;
 ``baseline_phase``: normative moment curve by gait phase; both fitted on the bundled Schwartz
-2008 curves only), evaluated on the same trials and delays. Writes metrics.json, table1.md, table1.csv, report.md and figures/
-into ``--out``; progress on stderr, then a one-line summary with the throughput.
+2008 curves only), evaluated on the same trials and delays. Writes metrics.json, table1.md,
+table1.csv, report.md and figures/ into ``--out``; progress on stderr, then a one-line summary
+with the throughput.
 
 Exit codes: 0 success, 2 bad input (bags, models, arguments), 1 nothing evaluated.
 """
@@ -79,8 +80,9 @@ def run(args: argparse.Namespace) -> int:
     from exo_eval.core.bags import find_bags, read_trial
     from exo_eval.core.baselines import BASELINE_NAMES
     from exo_eval.core.errors import ExoEvalError
-    from exo_eval.core.evaluate import (build_metrics_document, evaluate_trials,
-                                        iter_with_progress, write_outputs)
+    from exo_eval.core.document import build_metrics_document
+    from exo_eval.core.evaluate import evaluate_trials, iter_with_progress
+    from exo_eval.core.report import write_outputs
 
     def err(msg: str) -> None:
         print(f'exo-eval evaluate: {msg}', file=sys.stderr)

@@ -50,8 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from exo_eval.core.baselines import BASELINE_NAMES
     from exo_eval.core.dev_data import convert_dev_sets
     from exo_eval.core.errors import ExoEvalError
-    from exo_eval.core.evaluate import (build_metrics_document, evaluate_trials,
-                                        iter_with_progress, write_outputs)
+    from exo_eval.core.document import build_metrics_document
+    from exo_eval.core.evaluate import evaluate_trials, iter_with_progress
+    from exo_eval.core.report import write_outputs
     from exo_eval.core.transfer_report import transfer_markdown
 
     def err(msg: str) -> None:

@@ -21,7 +21,7 @@ evaluated on, and both are causal (they use the current and past samples only, l
 
 Outputs are torques in N*m (per-kg moment x the trial's mass), flexion-positive, JOINT_NAMES
 order, NaN where there is no prediction (warm-up, before the first event), so they go through
-the same evaluation as an ECN's torque (:func:`exo_eval.core.evaluate.evaluate_trial_batch`).
+the same evaluation as an ECN's torque (:func:`exo_eval.core.records.evaluate_trial_batch`).
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ def fit_ridge(classes: dict[str, tuple[np.ndarray, np.ndarray]]) -> RidgeFit:
 
 @lru_cache(maxsize=4)
 def schwartz_ridge(path: str | None = None) -> RidgeFit:
-    """The ridge baseline fitted on the five tiled Schwartz classes (cached per process).
+    """Return the ridge baseline fitted on the five tiled Schwartz classes (cached per process).
 
     :param path: Schwartz JSON (default: the bundled one).
     """
@@ -217,7 +217,7 @@ def predict_baseline_nm(name: str, trial: Trial) -> np.ndarray:
 
 
 def baseline_summary(name: str) -> dict:
-    """The ``models`` entry of a baseline in metrics.json (same keys as an ECN card summary)."""
+    """Return the ``models`` entry of a baseline in metrics.json (keys of an ECN card summary)."""
     if name == 'baseline_ridge':
         fit = schwartz_ridge()
         description = ('ridge regression of the 32 kinematic features (4 samples x 4 joints x '

@@ -5,11 +5,12 @@ checkout; not shipped, their terms do not allow it). A user points ``exo-eval tr
 at a folder with the same layout. What each set may be used for is written in
 ``docs/validation.md``: development data may choose anything, it never trains an ECN.
 
-| set | files under the data root | what it is |
-|---|---|---|
-| ``winter_slow`` / ``winter_natural`` / ``winter_fast`` | ``winter_adult/winter_<cadence>.csv`` | Winter's adult ensemble means, one stride tiled (:mod:`exo_eval.core.ensemble_table`) |
-| ``opensim_subject01_2d`` | ``opensim_subject01/walk_2d_{IK.mot,ID.sto}`` | one adult (72.6 kg), planar model, overground, 2.5 s |
-| ``opensim_subject01_3d`` | ``opensim_subject01/walk1_3d_{IK.mot,ID.sto}`` | the same adult, gait2392, the 1.1 s both files cover |
+- ``winter_slow``, ``winter_natural``, ``winter_fast``: ``winter_adult/winter_<cadence>.csv``,
+  Winter's adult ensemble means, one stride tiled (:mod:`exo_eval.core.ensemble_table`);
+- ``opensim_subject01_2d``: ``opensim_subject01/walk_2d_{IK.mot,ID.sto}``, one adult (72.6 kg),
+  planar model, overground, 2.5 s;
+- ``opensim_subject01_3d``: ``opensim_subject01/walk1_3d_{IK.mot,ID.sto}``, the same adult,
+  gait2392, the 1.1 s both files cover.
 
 The OpenSim trials carry no treadmill speed; they are labelled ``level_1.2`` (a label only: the
 ECN does not see it; the phase baseline picks its normative class from it).

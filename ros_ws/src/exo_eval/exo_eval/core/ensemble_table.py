@@ -65,7 +65,7 @@ class EnsembleTable:
     power_w_kg: dict[str, np.ndarray]
 
     def cycle(self) -> dict[str, np.ndarray]:
-        """The cycle dict of :func:`~exo_eval.core.normative.tile_cycle`."""
+        """Return the cycle dict of :func:`~exo_eval.core.normative.tile_cycle`."""
         out = {'phase': self.phase}
         for j in JOINTS:
             out[f'{j}_angle_rad'] = self.angle_rad[j]

@@ -9,6 +9,7 @@ the SD over subjects. Signs: flexion-positive (the paper draws hip flexion negat
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -19,8 +20,17 @@ import matplotlib.pyplot as plt  # noqa: E402  (backend must be chosen first)
 import numpy as np  # noqa: E402
 
 from exo_eval.core.gait import PHASE_PERCENT, rescale_to_reference  # noqa: E402
-from exo_eval.core.report import (column_label, conditions_of, FigureInfo,  # noqa: E402
-                                  table1_entries)
+from exo_eval.core.table1 import column_label, conditions_of, table1_entries  # noqa: E402
+
+
+@dataclass(frozen=True)
+class FigureInfo:
+    """A written figure: file name stem, caption and path."""
+
+    name: str
+    caption: str
+    path: Path
+
 
 DPI = 100
 PANELS = (('hip_torque', 'Hip torque (N*m/kg)'), ('knee_torque', 'Knee torque (N*m/kg)'),
@@ -185,7 +195,7 @@ def make_figures(document: dict, aggregated: dict, fig_dir: str | Path) -> list[
     """Draw every figure the data allows into ``fig_dir``.
 
     :param document: the metrics document (model choice per condition, power bars).
-    :param aggregated: :func:`exo_eval.core.evaluate.aggregate_profiles` output (may be empty:
+    :param aggregated: :func:`exo_eval.core.records.aggregate_profiles` output (may be empty:
         then only Fig. 6 is drawn).
     :returns: the figures written, in paper order.
     """

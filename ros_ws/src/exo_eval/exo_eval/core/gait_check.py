@@ -41,7 +41,7 @@ class JointCheck:
 
     @property
     def meets_target(self) -> bool:
-        """r >= R_TARGET and both peaks within PEAK_TOLERANCE."""
+        """Whether r >= R_TARGET and both peaks are within PEAK_TOLERANCE."""
         return self.r_moment >= R_TARGET and all(
             abs(v - 1.0) <= PEAK_TOLERANCE for v in self.peak_ratio.values())
 
@@ -90,9 +90,8 @@ def compare(phase: np.ndarray, curves: dict[str, np.ndarray], table: EnsembleTab
         sim_m, tab_m = sims['bio_moment_nm_kg'], table.moment_nm_kg[joint]
         ratio = {'flexion_peak': float(sim_m.max() / tab_m.max()),
                  'extension_peak': float(sim_m.min() / tab_m.min())}
-        out.append(JointCheck(joint, _r(sim_m, tab_m), _r(sims['angle_rad'],
-                                                           table.angle_rad[joint]),
-                              ratio, sim_m, tab_m))
+        r_angle = _r(sims['angle_rad'], table.angle_rad[joint])
+        out.append(JointCheck(joint, _r(sim_m, tab_m), r_angle, ratio, sim_m, tab_m))
     return out
 
 

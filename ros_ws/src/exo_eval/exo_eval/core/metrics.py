@@ -5,7 +5,7 @@ never be swapped. Samples where either input is non-finite (NaN-masked ground tr
 commands, the warm-up and delay rows of an inference) are excluded.
 
 Units: the evaluator feeds per-kg quantities. Ground-truth moments are N*m/kg; the ECN predicts
-N*m, which :mod:`exo_eval.core.evaluate` divides by the subject mass (``Trial.mass_kg``) to get
+N*m, which :func:`batch_arrays` divides by the subject mass (``Trial.mass_kg``) to get
 N*m/kg. Power = torque x angular velocity, so ground-truth and predicted power are both W/kg.
 Signs: project convention (flexion-positive torques and velocities), so positive power means the
 moment does positive work on the joint (generation), negative power means absorption.
@@ -18,12 +18,18 @@ samples.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from scipy import fft as sp_fft
 
-from exo_controller.core.features import SAMPLE_RATE_HZ
+from exo_controller.core.features import HISTORY_LEN, JOINT_NAMES, SAMPLE_RATE_HZ
+
+from exo_eval.core.errors import ExoEvalError
+from exo_eval.core.inference import delay_samples
+from exo_eval.core.trial import Trial
 
 #: Default search range of the peak cross-correlation, s (+/- 20 samples at 100 Hz).
 DEFAULT_MAX_LAG_S = 0.2
@@ -391,3 +397,152 @@ def paired_power_stats(*, reference: np.ndarray, predicted: np.ndarray
     pred = np.asarray(predicted, dtype=np.float64)
     mask = common_valid(reference=ref, predicted=pred)
     return power_stats(ref[mask]), power_stats(pred[mask])
+
+
+@dataclass(frozen=True)
+class TrialSignals:
+    """The per-kg signals one trial is evaluated on, (N, 4) in JOINT_NAMES order, NaN = invalid.
+
+    :param pred_torque: predicted torque, N*m/kg.
+    :param gt_torque: ground-truth moment, N*m/kg (NaN where ``Trial.valid`` is False).
+    :param pred_power: predicted power, W/kg.
+    :param gt_power: ground-truth power, W/kg.
+    """
+
+    pred_torque: np.ndarray
+    gt_torque: np.ndarray
+    pred_power: np.ndarray
+    gt_power: np.ndarray
+
+
+def trial_signals(trial: Trial, predicted_torque_nm: np.ndarray) -> TrialSignals:
+    """Per-kg torques and powers of a trial and a prediction.
+
+    :param predicted_torque_nm: (N, 4) torque in N*m as applied at each sample (already delayed),
+        NaN where no command exists.
+    :raises ExoEvalError: wrong shape or a non-positive mass.
+    """
+    pred = np.asarray(predicted_torque_nm, dtype=np.float64)
+    n = len(trial.time_s)
+    if pred.shape != (n, len(JOINT_NAMES)):
+        raise ExoEvalError(f'{trial.subject}/{trial.condition}: predicted torque has shape '
+                           f'{pred.shape}, expected ({n}, {len(JOINT_NAMES)})')
+    if not (math.isfinite(trial.mass_kg) and trial.mass_kg > 0):
+        raise ExoEvalError(f'{trial.subject}/{trial.condition}: subject mass must be > 0 kg, '
+                           f'found {trial.mass_kg!r}')
+    pred_kg = pred / float(trial.mass_kg)
+    gt = np.where(trial.valid, trial.moment_nm_kg, np.nan)
+    velocity = np.asarray(trial.velocity_rad_s, dtype=np.float64)
+    return TrialSignals(pred_kg, gt, power_w_kg(pred_kg, velocity),
+                        power_w_kg(gt, velocity))
+
+
+@dataclass(frozen=True)
+class BatchArrays:
+    """Unrounded metrics of D predictions of one trial (what the records are built from).
+
+    Correlation columns (12): 0-3 torque per joint and 4-7 power per joint (JOINT_NAMES order),
+    8-11 the legs pooled in :data:`XCORR_KEYS` order (hip_torque, knee_torque, hip_power,
+    knee_power). Power columns (6): the 4 joints, then hip and knee with the legs pooled.
+
+    :param r0: (D, 12) zero-lag coefficients (lag-0 entry of the masked sums).
+    :param peak: (D, 12) peak coefficient within +/- max_lag_s.
+    :param lag_s: (D, 12) its lag, s (positive = the prediction lags the ground truth).
+    :param power: ``{'gt', 'pred'}`` -> (3, D, 6) = (MP, MPP, MNP) in W/kg, Eq. 3-5 over the
+        samples where both powers are valid.
+    :param n_valid: (D,) rows where both powers of all four joints are valid.
+    :param coverage: (D,) fraction of the expected ground-truth samples with a prediction.
+    """
+
+    r0: np.ndarray
+    peak: np.ndarray
+    lag_s: np.ndarray
+    power: dict[str, np.ndarray]
+    n_valid: np.ndarray
+    coverage: np.ndarray
+
+
+def batch_arrays(trial: Trial, predicted_torque_nm: Sequence[np.ndarray], *,
+                 delays_s: Sequence[float], max_lag_s: float = DEFAULT_MAX_LAG_S
+                 ) -> BatchArrays:
+    """Metric arrays of D predictions of one trial in one vectorized pass.
+
+    Signals are laid out joint-major, (D, 8, N) = 4 torque rows then 4 power rows per
+    prediction, so every reduction runs along contiguous memory and the reference is
+    transformed once for all D predictions.
+
+    :param predicted_torque_nm: D arrays (N, 4) in N*m, as applied (already delayed).
+    :param delays_s: D torque delays, s (set the expected gap of ``coverage``).
+    :raises ExoEvalError: count or shape mismatch, non-positive subject mass.
+    """
+    if len(predicted_torque_nm) != len(delays_s):
+        raise ExoEvalError(f'{len(predicted_torque_nm)} predictions but {len(delays_s)} delays')
+    n = len(trial.time_s)
+    n_joints = len(JOINT_NAMES)
+    n_pred = len(predicted_torque_nm)
+    if not (math.isfinite(trial.mass_kg) and trial.mass_kg > 0):
+        raise ExoEvalError(f'{trial.subject}/{trial.condition}: subject mass must be > 0 kg, '
+                           f'found {trial.mass_kg!r}')
+    mass_kg = float(trial.mass_kg)
+    velocity = np.asarray(trial.velocity_rad_s, dtype=np.float64).T             # (4, N)
+    # reference rows: ground-truth moment (NaN where not valid), then its power
+    ref_rows = np.empty((2 * n_joints, n))
+    np.copyto(ref_rows[:n_joints], np.asarray(trial.moment_nm_kg, dtype=np.float64).T)
+    np.copyto(ref_rows[:n_joints], np.nan, where=~np.asarray(trial.valid).T)
+    np.multiply(ref_rows[:n_joints], velocity, out=ref_rows[n_joints:])
+    # prediction rows: per-kg torque (N*m / kg), then its power
+    pred_rows = np.empty((n_pred, 2 * n_joints, n))
+    for i, pred in enumerate(predicted_torque_nm):
+        pred = np.asarray(pred, dtype=np.float64)
+        if pred.shape != (n, n_joints):
+            raise ExoEvalError(f'{trial.subject}/{trial.condition}: predicted torque has shape '
+                               f'{pred.shape}, expected ({n}, {n_joints})')
+        np.divide(pred.T, mass_kg, out=pred_rows[i, :n_joints])
+    np.multiply(pred_rows[:, :n_joints], velocity, out=pred_rows[:, n_joints:])
+
+    # rows 2k, 2k+1 are the left and right leg of one joint type and quantity, so pairs are
+    # summed to pool the legs; legs on their own axis share the shift, so their sums add up
+    max_lag = int(round(max_lag_s * SAMPLE_RATE_HZ))
+    n_lags = 2 * max_lag + 1
+    sums = lagged_sums(reference=ref_rows.reshape(4, 2, n),
+                       predicted=pred_rows.reshape(n_pred, 4, 2, n), max_lag=max_lag,
+                       center_axes=(-2, -1))                                    # (6, D, 4, 2, L)
+    all_sums = np.empty((6, n_pred, 12, n_lags))
+    all_sums[:, :, :8] = sums.reshape(6, n_pred, 8, n_lags)
+    np.add(sums[:, :, :, 0], sums[:, :, :, 1], out=all_sums[:, :, 8:])
+    r = r_from_sums(all_sums)                                           # (D, 12, L)
+    peak, lag = peak_from_r(r)                                          # (D, 12)
+
+    # Eq. 3-5 over the samples where both powers are valid; columns: 4 joints, then hip, knee
+    # (legs pooled: positive and negative sums and counts of the two legs added)
+    gt_power = ref_rows[n_joints:]                                              # (4, N)
+    pred_power = pred_rows[:, n_joints:]                                        # (D, 4, N)
+    both = np.isfinite(gt_power) & np.isfinite(pred_power)                      # (D, 4, N)
+    n_valid = np.count_nonzero(both.all(axis=1), axis=-1)                      # (D,)
+    count = np.empty((n_pred, 6))
+    count[:, :4] = np.count_nonzero(both, axis=-1)
+    count[:, 4:] = count[:, 0:4:2] + count[:, 1:4:2]
+    power = {}
+    for who, power_arr in (('gt', gt_power), ('pred', pred_power)):
+        p = np.where(both, power_arr, 0.0)
+        pos = np.empty((n_pred, 6))
+        neg = np.empty((n_pred, 6))
+        pos[:, :4] = np.maximum(p, 0.0).sum(axis=-1)
+        neg[:, :4] = np.minimum(p, 0.0, out=p).sum(axis=-1)
+        pos[:, 4:] = pos[:, 0:4:2] + pos[:, 1:4:2]
+        neg[:, 4:] = neg[:, 0:4:2] + neg[:, 1:4:2]
+        with np.errstate(invalid='ignore', divide='ignore'):
+            mpp, mnp = pos / count, neg / count                                # /n: all samples
+        power[who] = np.stack([mpp + mnp, mpp, mnp])                            # (3, D, 6)
+
+    # coverage: ground-truth samples after the expected gap (warm-up + delay) with a prediction
+    gt_ok = np.isfinite(ref_rows[:n_joints])                                    # (4, N)
+    pred_ok = np.isfinite(pred_rows[:, :n_joints])                              # (D, 4, N)
+    coverage = np.zeros(n_pred)
+    for i, delay in enumerate(delays_s):
+        skip = min(n, HISTORY_LEN - 1 + delay_samples(delay))
+        expected = gt_ok[:, skip:]
+        n_expected = np.count_nonzero(expected)
+        if n_expected:
+            coverage[i] = np.count_nonzero(expected & pred_ok[i, :, skip:]) / n_expected
+    return BatchArrays(r[..., max_lag], peak, lag, power, n_valid, coverage)

@@ -9,8 +9,9 @@ without ``inDegrees`` is refused unless ``deg`` or ``rad`` is given.
 
 Time spans (``time_span``): ``match`` (default) refuses IK and ID files whose spans differ by more
 than one sample period of the coarser file (a mismatched pair); ``overlap`` converts the span
-both cover (e.g. an ID run on part of the IK motion) and records the trimmed seconds. Both files may have any sampling rate; they are
-resampled (linearly, never across NaN) onto a common 100 Hz grid over the time span both cover.
+both cover (e.g. an ID run on part of the IK motion) and records the trimmed seconds. Both
+files may have any sampling rate; they are resampled (linearly, never across NaN) onto a common
+100 Hz grid over the time span both cover.
 
 Columns used: IK ``hip_flexion_l/r``, ``knee_angle_l/r``; ID ``hip_flexion_l/r_moment``,
 ``knee_angle_l/r_moment`` in N*m, divided by the subject mass -> N*m/kg.

@@ -1,4 +1,4 @@
-"""``table1.md``, ``table1.csv`` and ``report.md`` from a metrics document.
+"""Write the output folder of an evaluation: metrics.json, Table 1, report.md, figures.
 
 Table 1 follows the paper's layout: (a) rows Hip torque / Knee torque / Hip power / Knee power x
 columns 0.6 1.2 1.8 2.0 2.5 m/s, +5 +10 -5 -10 deg, zero-lag cross-correlation (mean over
@@ -17,100 +17,20 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterable, TYPE_CHECKING
 
-from exo_eval.core.evaluate import (CONDITION_ORDER, condition_sort_key, ENVIRONMENTS,
-                                    XCORR_KEYS)
+from exo_eval.core.conditions import (CONDITION_ORDER, condition_sort_key, ENVIRONMENTS,
+                                      XCORR_KEYS)
+from exo_eval.core.document import dumps_document
+from exo_eval.core.records import aggregate_profiles
+from exo_eval.core.table1 import (baseline_entries, column_label, conditions_shown,
+                                  ENV_LABELS, environment_means, mismatch_entries, MISSING,
+                                  PAPER_TABLE1A, PAPER_TABLE1B, reference_delay, ROW_LABELS,
+                                  table1_entries)
 
-ROW_LABELS: dict[str, str] = {'hip_torque': 'Hip torque', 'knee_torque': 'Knee torque',
-                              'hip_power': 'Hip power', 'knee_power': 'Knee power'}
-COLUMN_LABELS: dict[str, str] = {
-    'level_0.6': '0.6 m/s', 'level_1.2': '1.2 m/s', 'level_1.8': '1.8 m/s',
-    'level_2.0': '2.0 m/s', 'level_2.5': '2.5 m/s', 'incline_5': '+5 deg',
-    'incline_10': '+10 deg', 'decline_5': '-5 deg', 'decline_10': '-10 deg'}
-ENV_LABELS: dict[str, str] = {'level': 'Level-ground', 'incline': 'Incline',
-                              'decline': 'Decline'}
-#: You & Zhou, Table 1 (a): zero-lag cross-correlation per condition, CONDITION_ORDER.
-PAPER_TABLE1A: dict[str, tuple[float, ...]] = {
-    'hip_torque': (0.78, 0.92, 0.94, 0.92, 0.91, 0.97, 0.96, 0.98, 0.97),
-    'knee_torque': (0.27, 0.53, 0.54, 0.61, 0.61, 0.71, 0.66, 0.76, 0.71),
-    'hip_power': (0.90, 0.89, 0.83, 0.67, 0.61, 0.88, 0.86, 0.75, 0.69),
-    'knee_power': (0.68, 0.61, 0.56, 0.63, 0.60, 0.76, 0.62, 0.54, 0.48),
-}
-#: You & Zhou, Table 1 (b): environment means (level, incline, decline).
-PAPER_TABLE1B: dict[str, tuple[float, ...]] = {
-    'hip_torque': (0.89, 0.97, 0.98), 'knee_torque': (0.51, 0.68, 0.74),
-    'hip_power': (0.78, 0.87, 0.72), 'knee_power': (0.62, 0.69, 0.51),
-}
-MISSING = '-'
-
-
-@dataclass(frozen=True)
-class FigureInfo:
-    """A written figure: file name stem, caption and path."""
-
-    name: str
-    caption: str
-    path: Path
-
-
-def _baseline_delay(entries: list[dict]) -> float | None:
-    delays = sorted({e['delay_s'] for e in entries})
-    if not delays:
-        return None
-    return 0.0 if 0.0 in delays else delays[0]
-
-
-def table1_entries(document: dict) -> dict[str, dict]:
-    """Pick the ``table`` entry shown per condition in Table 1 (a).
-
-    Baseline delay; the condition's own model first, then a forced model, then the mismatch one.
-    """
-    table = document.get('table', [])
-    delay = _baseline_delay(table)
-    rank = {'matched': 0, 'forced': 1, 'mismatch': 2}
-    chosen: dict[str, dict] = {}
-    for entry in table:
-        if entry['delay_s'] != delay or entry['model_role'] == 'baseline':
-            continue
-        cond = entry['condition']
-        best = chosen.get(cond)
-        key = (rank.get(entry['model_role'], 3), entry['model'])
-        if best is None or key < (rank.get(best['model_role'], 3), best['model']):
-            chosen[cond] = entry
-    return chosen
-
-
-def baseline_entries(document: dict) -> dict[str, dict[str, dict]]:
-    """``{baseline model: {condition: table entry}}`` at the baseline delay, models sorted."""
-    table = document.get('table', [])
-    delay = _baseline_delay([e for e in table if e['model_role'] != 'baseline'] or table)
-    out: dict[str, dict[str, dict]] = {}
-    for e in table:
-        if e['model_role'] == 'baseline' and e['delay_s'] == delay:
-            out.setdefault(e['model'], {})[e['condition']] = e
-    return dict(sorted(out.items()))
-
-
-def mismatch_entries(document: dict) -> dict[str, dict]:
-    """Ramp entries evaluated with ``ecn_level`` at the baseline delay (paper Fig. 5)."""
-    table = document.get('table', [])
-    delay = _baseline_delay(table)
-    return {e['condition']: e for e in table
-            if e['model_role'] == 'mismatch' and e['delay_s'] == delay}
-
-
-def environment_means(chosen: dict[str, dict]) -> dict[str, dict[str, float | None]]:
-    """Table 1 (b): per environment, the mean over conditions of each xcorr value."""
-    out: dict[str, dict[str, float | None]] = {}
-    for env in ENVIRONMENTS:
-        members = [e for c, e in chosen.items() if e['environment'] == env]
-        out[env] = {}
-        for key in XCORR_KEYS:
-            vals = [e['xcorr'][key] for e in members if e['xcorr'].get(key) is not None]
-            out[env][key] = round(sum(vals) / len(vals), 6) if vals else None
-    return out
+if TYPE_CHECKING:  # figures imports matplotlib: only when figures are drawn
+    from exo_eval.core.figures import FigureInfo
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -123,33 +43,12 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def column_label(condition: str) -> str:
-    """Column title: ``0.6 m/s``, ``+5 deg``, ``-10 deg``; other labels unchanged."""
-    if condition in COLUMN_LABELS:
-        return COLUMN_LABELS[condition]
-    env, _, value = condition.partition('_')
-    return {'level': f'{value} m/s', 'incline': f'+{value} deg',
-            'decline': f'-{value} deg'}.get(env, condition)
-
-
-def conditions_of(document: dict, environment: str) -> list[str]:
-    """List the evaluated conditions of one environment (``table``), in paper order."""
-    conds = {e['condition'] for e in document.get('table', [])
-             if e['environment'] == environment}
-    return sorted(conds, key=condition_sort_key)
-
-
-def _conditions_shown(document: dict, chosen: dict[str, dict]) -> list[str]:
-    """List the paper's nine columns plus any other evaluated condition, in paper order."""
-    return sorted(set(CONDITION_ORDER) | set(chosen), key=condition_sort_key)
-
-
 def table1_markdown(document: dict) -> str:
     """Return the text of ``table1.md``."""
     chosen = table1_entries(document)
-    conds = _conditions_shown(document, chosen)
+    conds = conditions_shown(document, chosen)
     header = [''] + [column_label(c) for c in conds]
-    delay = _baseline_delay(document.get('table', []))
+    delay = reference_delay(document.get('table', []))
     parts = ['# Table 1: cross-correlation of inferred torque and power with ground truth\n',
              'Zero-lag normalized cross-correlation (Pearson), both legs pooled, mean over '
              'subjects; each condition evaluated with its own model'
@@ -214,7 +113,7 @@ def table1_csv(document: dict) -> str:
     baseline's name (``baseline_ridge``, ...) give that baseline's values in both.
     """
     chosen = table1_entries(document)
-    conds = _conditions_shown(document, chosen)
+    conds = conditions_shown(document, chosen)
     env = environment_means(chosen)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator='\n')
@@ -260,7 +159,7 @@ def power_table_markdown(document: dict) -> str:
     """MP / MPP / MNP (W/kg, mean ± SD over subjects) per condition, prediction vs GT."""
     chosen = table1_entries(document)
     rows = []
-    for cond in _conditions_shown(document, chosen):
+    for cond in conditions_shown(document, chosen):
         if cond not in chosen:
             continue
         e = chosen[cond]
@@ -382,3 +281,29 @@ def write_report(document: dict, out_dir: Path, figures: list[FigureInfo]) -> Pa
     path = Path(out_dir) / 'report.md'
     path.write_text(report_markdown(document, figures))
     return path
+
+
+def write_outputs(document: dict, out_dir: str | Path, *, figures: bool = True,
+                  profiles: Iterable[dict] | None = None) -> list[Path]:
+    """Write ``metrics.json``, ``table1.md``, ``table1.csv``, ``report.md`` and figures.
+
+    :param document: from :func:`build_metrics_document`.
+    :param out_dir: created if missing; files of the same names are replaced.
+    :param figures: draw ``figures/*.png`` (needs ``profiles``; without profiles only the
+        Fig. 6 power bars, which come from the document, are drawn).
+    :param profiles: :func:`trial_profiles` outputs for the phase-profile figures (Figs 3-5, 7).
+    :returns: the written files, sorted.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [out / 'metrics.json']
+    (out / 'metrics.json').write_text(dumps_document(document))
+    written += write_tables(document, out)
+    figure_list = []
+    if figures:
+        from exo_eval.core import figures as figs  # matplotlib only when drawing
+        aggregated = aggregate_profiles(profiles) if profiles is not None else {}
+        figure_list = figs.make_figures(document, aggregated, out / 'figures')
+        written += [f.path for f in figure_list]
+    written.append(write_report(document, out, figure_list))
+    return sorted(written)

@@ -2,7 +2,7 @@
 
 :func:`evaluate_streams` turns :class:`~exo_eval.core.alignment.AlignedStreams` plus trial
 metadata into the same ``metrics.json`` document ``exo-eval evaluate`` writes
-(:func:`~exo_eval.core.evaluate.evaluate_trial`, :func:`~exo_eval.core.evaluate.
+(:func:`~exo_eval.core.records.evaluate_trial`, :func:`~exo_eval.core.document.
 build_metrics_document`), so the two paths give the same numbers on the same data. What the
 streams lacked is recorded: the trial record's ``incomplete`` is also set when ground truth was
 lost, the replay did not reach its end, or the controller stopped publishing; the reasons and
@@ -18,7 +18,8 @@ import numpy as np
 from exo_eval.core.alignment import AlignedStreams
 from exo_eval.core.bags import START_NS
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.evaluate import build_metrics_document, evaluate_trial, trial_profiles
+from exo_eval.core.document import build_metrics_document
+from exo_eval.core.records import evaluate_trial, trial_profiles
 from exo_eval.core.trial import Trial
 
 #: Metadata fields a trial needs (from the bag or the replay status).
@@ -30,7 +31,7 @@ class StreamEvaluation:
     """Result of :func:`evaluate_streams`.
 
     :param document: the metrics.json document (one trial).
-    :param profiles: :func:`~exo_eval.core.evaluate.trial_profiles` output, for the figures.
+    :param profiles: :func:`~exo_eval.core.records.trial_profiles` output, for the figures.
     :param reasons: why the trial is incomplete (empty = complete).
     """
 

@@ -7,7 +7,7 @@ and on knee torque. Pure functions of the document, so identical documents give 
 
 from __future__ import annotations
 
-from exo_eval.core.evaluate import XCORR_KEYS
+from exo_eval.core.conditions import XCORR_KEYS
 
 #: You & Zhou, Table 1 (a), level 1.2 m/s on GT24 (hip/knee torque, hip/knee power).
 PAPER_LEVEL_1_2: dict[str, float] = {'hip_torque': 0.92, 'knee_torque': 0.53,
@@ -25,7 +25,7 @@ def transfer_rows(document: dict) -> list[dict]:
 
 
 def verdicts(rows: list[dict]) -> dict[str, dict[str, bool | None]]:
-    """Per subject: does each non-baseline model beat the ridge baseline on hip / knee torque?
+    """Per subject: whether each non-baseline model beats the ridge baseline on hip / knee torque.
 
     :returns: ``{subject: {'<model>:hip': bool, '<model>:knee': bool}}`` (None when a value is
         missing).
