@@ -77,3 +77,36 @@ def test_real_3d_trial_converts_with_simm_rule_and_overlap(tmp_path):
     check_trial_ranges(trial, 'walk1_3d')
     assert 1.0 < trial.time_s[-1] < 1.2
     assert 0.3 < np.nanmax(trial.angle_rad[:, 0]) < 0.8      # hip flexion peak 20-45 deg
+
+
+def test_crafted_condition_in_a_bag_cannot_reach_outside_models(tmp_path):
+    """A bag whose condition names a path is refused when read; names never leave --models."""
+    import json
+
+    import yaml
+
+    from exo_eval.core.bags import read_trial, write_trial
+    from exo_eval.core.evaluate import ModelLibrary
+    from exo_controller.core.errors import ModelError
+
+    trial = opensim.read_opensim_trial(of.write_ik(tmp_path / 'a.mot'),
+                                       of.write_id(tmp_path / 'a.sto'), MASS)
+    bag = write_trial(trial, tmp_path / 'bag')
+    meta = bag / 'metadata.yaml'
+    info = yaml.safe_load(meta.read_text())
+    custom = info['rosbag2_bagfile_information']['custom_data']
+    key = next(iter(custom))
+    for bad in ('level_1.2/../../../x', 'incline_80', 'incline_inf', 'level_1e6'):
+        doc = json.loads(custom[key])
+        doc['condition'] = bad
+        custom[key] = json.dumps(doc)
+        meta.write_text(yaml.safe_dump(info))
+        with pytest.raises(InputFileError, match='condition'):
+            read_trial(bag)
+    doc['condition'], doc['mass_kg'] = 'level_1.2', 'heavy'
+    custom[key] = json.dumps(doc)
+    meta.write_text(yaml.safe_dump(info))
+    with pytest.raises(InputFileError, match='mass_kg'):
+        read_trial(bag)
+    with pytest.raises(ModelError, match='directly under'):
+        ModelLibrary(tmp_path).get('../models')

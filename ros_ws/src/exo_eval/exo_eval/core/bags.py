@@ -300,6 +300,9 @@ def read_trial(path: str | Path) -> Trial:
     except KeyError as exc:
         raise InputFileError(path / 'metadata.yaml', 'trial metadata lacks a field',
                              column=f'custom_data.{CUSTOM_DATA_KEY}.{exc.args[0]}') from None
+    except ValueError as exc:
+        raise InputFileError(path / 'metadata.yaml', f'invalid trial metadata ({exc})',
+                             column=f'custom_data.{CUSTOM_DATA_KEY}') from None
 
 
 def is_bag(path: str | Path) -> bool:

@@ -17,6 +17,7 @@ from typing import Callable, Iterable, Iterator, Sequence
 import numpy as np
 import torch
 
+from exo_controller.core.errors import ModelError
 from exo_controller.core.model_io import LoadedModel, load_model, resolve_model_path
 
 from exo_eval.core import metrics
@@ -82,6 +83,10 @@ class ModelLibrary:
         """
         if name not in self._cache:
             folder = self.models_dir / name
+            if Path(name).name != name or name in ('.', '..'):
+                raise ModelError(self.models_dir, 'a model name must be a folder directly under '
+                                 'the models folder', field='name', expected='a plain name',
+                                 found=name)
             self._cache[name] = load_model(folder) if folder.is_dir() else None
         return self._cache[name]
 

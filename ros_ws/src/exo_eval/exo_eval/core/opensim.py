@@ -35,7 +35,7 @@ import numpy as np
 from exo_controller.core.features import JOINT_NAMES, SAMPLE_RATE_HZ
 from exo_eval.core.errors import InputFileError
 from exo_eval.core.resample import resample_linear, uniform_grid
-from exo_eval.core.trial import condition_label, LEVEL_SPEEDS_MPS, Trial
+from exo_eval.core.trial import condition_label, LEVEL_SPEEDS_MPS, parse_condition, Trial
 
 #: IK column of each project joint and whether it is a knee (sign may flip).
 IK_COLUMNS: dict[str, str] = {'hip_flexion_l': 'hip_flexion_l', 'hip_flexion_r': 'hip_flexion_r',
@@ -143,24 +143,6 @@ def read_storage(path: str | Path) -> StorageTable:
     if np.any(~np.isfinite(data[:, 0])) or np.any(np.diff(data[:, 0]) <= 0):
         raise InputFileError(path, 'time is not strictly increasing', column='time')
     return StorageTable(path, header, columns, data, simm_header=simm)
-
-
-def parse_condition(condition: str) -> tuple[float | None, float]:
-    """``(speed_mps, slope_deg)`` of a condition label (``level_1.2``, ``incline_5``, ...).
-
-    :raises ValueError: anything else.
-    """
-    env, _, value = condition.partition('_')
-    try:
-        number = float(value)
-    except ValueError:
-        number = None
-    if env == 'level' and number is not None and number > 0:
-        return number, 0.0
-    if env in ('incline', 'decline') and number is not None and number > 0:
-        return None, number if env == 'incline' else -number
-    raise ValueError(f'condition {condition!r} is not level_<m/s>, incline_<deg> or '
-                     f'decline_<deg> (e.g. level_1.2, incline_5)')
 
 
 def detect_knee_flexion_sign(knee_angle: np.ndarray) -> str:

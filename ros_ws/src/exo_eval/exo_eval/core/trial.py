@@ -8,6 +8,8 @@ angles, velocities and moments; see README).
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +19,10 @@ from exo_controller.core.features import JOINT_NAMES, N_JOINTS, SAMPLE_RATE_HZ
 #: Environment of each condition token (paper Table 1 b).
 LEVEL_SPEEDS_MPS: dict[str, float] = {'0-6': 0.6, '1-2': 1.2, '1-8': 1.8, '2-0': 2.0, '2-5': 2.5}
 RAMP_SLOPES_DEG: dict[str, float] = {'up5': 5.0, 'up10': 10.0, 'down5': -5.0, 'down10': -10.0}
+#: Range of a condition's walking speed (level) and slope magnitude (ramps).
+SPEED_RANGE_MPS = (0.1, 3.0)
+SLOPE_RANGE_DEG = (0.5, 20.0)
+_CONDITION = re.compile(r'(level|incline|decline)_([0-9]+(?:\.[0-9]+)?)')
 
 
 @dataclass
@@ -51,6 +57,17 @@ class Trial:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.subject, str) or not self.subject:
+            raise ValueError(f'Trial subject must be a non-empty string, found {self.subject!r}')
+        parse_condition(self.condition)
+        for name in ('mass_kg', 'slope_deg') + (('speed_mps',) if self.speed_mps is not None
+                                                else ()):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                                  np.integer)) \
+                    or not math.isfinite(value):
+                raise ValueError(f'Trial {self.subject}/{self.condition}: {name} must be a '
+                                 f'finite number, found {value!r}')
         n = len(self.time_s)
         for name in ('angle_rad', 'velocity_rad_s', 'moment_nm_kg', 'valid'):
             arr = getattr(self, name)
@@ -90,6 +107,30 @@ def condition_label(speed_mps: float | None, slope_deg: float) -> str:
             raise ValueError('a level condition needs a speed')
         return f'level_{speed_mps:.1f}'
     return f'{environment_of(slope_deg)}_{abs(slope_deg):g}'
+
+
+def parse_condition(condition: str) -> tuple[float | None, float]:
+    """``(speed_mps, slope_deg)`` of a contract condition label, validated.
+
+    ``level_<m/s>`` with a speed in :data:`SPEED_RANGE_MPS`, ``incline_<deg>`` /
+    ``decline_<deg>`` with a slope in :data:`SLOPE_RANGE_DEG` (speed None). Nothing else: a label
+    also names a model folder (:func:`model_for_condition`), so it can never hold a path.
+
+    :raises ValueError: names the label and what is accepted.
+    """
+    match = _CONDITION.fullmatch(condition) if isinstance(condition, str) else None
+    if match is None:
+        raise ValueError(f'condition {condition!r} is not level_<m/s>, incline_<deg> or '
+                         f'decline_<deg> (e.g. level_1.2, incline_5)')
+    env, number = match.group(1), float(match.group(2))
+    lo, hi = SPEED_RANGE_MPS if env == 'level' else SLOPE_RANGE_DEG
+    if not lo <= number <= hi:
+        unit = 'm/s' if env == 'level' else 'deg'
+        raise ValueError(f'condition {condition!r}: {number:g} {unit} is outside '
+                         f'{lo:g}-{hi:g} {unit}')
+    if env == 'level':
+        return number, 0.0
+    return None, number if env == 'incline' else -number
 
 
 def model_for_condition(condition: str) -> str:
