@@ -218,6 +218,7 @@ def _train_member(cfg: TrainEcnConfig, seed: int, pool: list, slope: float,
         specs = draw_episode_specs(cfg.episodes, slope_deg=slope, duration_s=cfg.episode_s,
                                    seed=seed * 1000 + it,
                                    hip_offset_range_rad=cfg.hip_offset_range_rad)
+
         def report(e: int, episode: EpisodeData, it: int = it) -> None:
             spec = episode.spec
             progress(f'{tag} iter {it} episode {e + 1}/{len(specs)}: '
