@@ -137,7 +137,7 @@ def test_non_200hz_time_is_an_error(tmp_path):
     assert err.value.column == 'time'
 
 
-@pytest.mark.parametrize('layout', ['Parsed', 'Phase1And2_Parsed', '.'])
+@pytest.mark.parametrize('layout', ['Parsed', 'Parsed/Phase1', 'Phase1And2_Parsed', '.'])
 def test_plan_accepts_all_layouts_and_skips_with_reasons(tmp_path, layout):
     make_release(tmp_path, layout=layout, n_rows=41)
     plan = gt24.plan_conversion(tmp_path)

@@ -39,7 +39,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                                         'the GT24 Parsed release to one bag per subject x '
                                         'condition, named <out>/<subject>_<condition>.')
     gt24.add_argument('--root', required=True, type=Path,
-                      help='folder holding Parsed/BT##, Phase1And2_Parsed/BT## or BT##')
+                      help='folder holding Parsed/BT##, Parsed/Phase<N>/BT##, '
+                           'Phase1And2_Parsed/BT## or BT##')
     gt24.add_argument('--out', required=True, type=Path, help='output folder for the bags')
     gt24.add_argument('--subjects', default=','.join(DEFAULT_SUBJECTS),
                       help='comma-separated subjects (default: Phase 1 without BT01: '

@@ -1,7 +1,7 @@
 """Reader of the GT24 "Parsed" release (Molinaro et al. 2024) into :class:`Trial` objects.
 
 Layout (docs/GT24_FORMAT.md):
-``<root>/[Parsed|Phase1And2_Parsed/]BT##/<trial>/BT##_<trial>_<type>.csv``, 200 Hz,
+``<root>/[Parsed[/Phase<N>]|Phase1And2_Parsed/]BT##/<trial>/BT##_<trial>_<type>.csv``, 200 Hz,
 ``time`` in session seconds (not starting at 0). Per trial:
 
 - angles from ``angle_filt`` (deg; ``hip_flexion_s`` flexion-positive, ``knee_angle_s``
@@ -133,10 +133,26 @@ def parse_conditions(spec: str | None) -> set[str] | None:
     return out
 
 
-def find_subject_dir(root: Path, subject: str) -> Path | None:
-    """First of ``<root>/Parsed/<s>``, ``<root>/Phase1And2_Parsed/<s>``, ``<root>/<s>``."""
+def subject_bases(root: Path) -> list[Path]:
+    """Folders that may hold ``BT##`` folders, in search order.
+
+    ``<root>/Parsed``, its phase folders ``<root>/Parsed/<Phase...>`` (the layout of the
+    dataset's own loaders, e.g. ``Parsed/Phase1/BT02``), ``<root>/Phase1And2_Parsed``, ``<root>``.
+    """
+    bases = []
     for layout in ROOT_LAYOUTS:
-        candidate = (root / layout / subject) if layout != '.' else root / subject
+        base = root if layout == '.' else root / layout
+        bases.append(base)
+        if layout == 'Parsed' and base.is_dir():
+            bases.extend(sorted(p for p in base.iterdir()
+                                if p.is_dir() and p.name.lower().startswith('phase')))
+    return bases
+
+
+def find_subject_dir(root: Path, subject: str) -> Path | None:
+    """The first ``<base>/<subject>`` folder of :func:`subject_bases`, or None."""
+    for base in subject_bases(root):
+        candidate = base / subject
         if candidate.is_dir():
             return candidate
     return None
@@ -145,8 +161,7 @@ def find_subject_dir(root: Path, subject: str) -> Path | None:
 def list_subjects(root: Path) -> list[str]:
     """All ``BT##`` folders found in any of the accepted layouts below ``root``."""
     found = set()
-    for layout in ROOT_LAYOUTS:
-        base = root if layout == '.' else root / layout
+    for base in subject_bases(root):
         if base.is_dir():
             found.update(p.name for p in base.iterdir() if p.is_dir() and SUBJECT_RE.match(p.name))
     return sorted(found)
@@ -378,7 +393,8 @@ def plan_conversion(root: Path, subjects: list[str] | None = None,
         raise InputFileError(root, 'GT24 root is not a folder')
     if not list_subjects(root):
         raise InputFileError(root, 'no BT## subject folders found (expected <root>/Parsed/BT##, '
-                                   '<root>/Phase1And2_Parsed/BT## or <root>/BT##)')
+                                   '<root>/Parsed/Phase<N>/BT##, <root>/Phase1And2_Parsed/BT## '
+                                   'or <root>/BT##)')
     plan = ConversionPlan()
     for subject in subjects or list(DEFAULT_SUBJECTS):
         sdir = find_subject_dir(root, subject)
