@@ -127,3 +127,13 @@ def test_one_flipped_bit_in_the_weights_is_refused_naming_both_digests(tmp_path)
     message = str(err.value)
     assert str(weights) in message and expected in message and found in message
     assert err.value.field == 'weights_sha256'
+
+
+@pytest.mark.parametrize('value', [True, 0.0, -50.0, 1e6, 'fifty'])
+def test_an_unusable_max_torque_is_refused(tmp_path, value):
+    folder = _save(tmp_path)
+    card = json.loads((folder / CARD_FILE).read_text())
+    card['max_torque_nm'] = value
+    (folder / CARD_FILE).write_text(json.dumps(card))
+    with pytest.raises(ModelError, match="field 'max_torque_nm'"):
+        load_model(folder)

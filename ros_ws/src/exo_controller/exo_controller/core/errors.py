@@ -14,6 +14,10 @@ class ExoControllerError(Exception):
 class ModelError(ExoControllerError):
     """A model folder, weight file or model card cannot be used.
 
+    The one error of a bad MLP folder (:mod:`exo_controller.core.mlp_folder`): the ECN's, and,
+    through exo_sim's subclasses ``PolicyFileError`` and ``McnFileError``, the human policy's
+    and the MCN's.
+
     :param path: file or folder the problem is in.
     :param problem: what is wrong, in words.
     :param field: the model-card field or tensor name that differs, if any.
