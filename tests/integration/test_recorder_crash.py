@@ -7,6 +7,7 @@ Loss = kill time - stamp of the newest recorded message.
 
 from __future__ import annotations
 
+import subprocess
 import time
 
 from helpers.ros_env import NodeProcess, ros_env, wait_for_subscribers, wait_until
@@ -15,7 +16,6 @@ from mcap_ros2.decoder import DecoderFactory
 import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
-import subprocess
 import yaml
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

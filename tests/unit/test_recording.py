@@ -87,7 +87,8 @@ def test_a_quiet_topic_is_closed_into_a_file_by_tick(tmp_path):
     assert not rec.tick() and rec.files == []
     clock.now_s = 0.5
     assert rec.tick() and len(rec.files) == 1
-    assert by_rosbags(tmp_path / 'bag') == by_mcap(tmp_path / 'bag') == [f'm{i}' for i in range(10)]
+    assert by_rosbags(tmp_path / 'bag') == by_mcap(tmp_path / 'bag') == [
+        f'm{i}' for i in range(10)]
     clock.now_s = 5.0
     rec.tick()  # an empty segment makes no file
     assert len(rec.files) == 1

@@ -8,10 +8,10 @@
 The launch file of a pip-only install (``ros2 launch`` is not on PyPI): starts ecn_node (model
 M, one command per sample, reliable input), evaluator_node (writing metrics.json, table1.md,
 table1.csv and report.md into DIR), recorder_node (only with --record: the run as an MCAP
-bag OUT, with the replay and recorder status topics; see docs/recording.md) and replay_node (BAG at R times real time) as ``ros2 run`` processes in the user's
-ROS_DOMAIN_ID, waits for discovery and for the replay and the evaluation to end, stops every
-node with SIGINT and prints a one-line summary. Node logs go to DIR/logs/<node>.log; progress
-goes to stderr.
+bag OUT, with the replay and recorder status topics; see docs/recording.md) and replay_node
+(BAG at R times real time) as ``ros2 run`` processes in the user's ROS_DOMAIN_ID, waits for
+discovery and for the replay and the evaluation to end, stops every node with SIGINT and
+prints a one-line summary. Node logs go to DIR/logs/<node>.log; progress goes to stderr.
 
 Exit codes: 0 every node exited 0 and the metrics were written; 1 a node failed or timed out
 (its name and the tail of its log are printed); 2 bad input (bag, model, rate, an existing
@@ -57,7 +57,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def parse_rate(text: str) -> float:
-    """A finite number in (0, 1000] (argparse type)."""
+    """Parse a finite number in (0, 1000] (argparse type)."""
     try:
         value = float(text)
     except ValueError:

@@ -186,7 +186,11 @@ def launch_replay(launch: ReplayLaunch,
         wait_until(recorder_idle, 60.0, spin=lambda: executor.spin_once(timeout_sec=0.05),
                    what='the recorder to drain its queues')
         progress('stopping the nodes')
-        codes: dict[str, int | None] = {name: p.stop() for name, p in procs.items()}
+        # the recorder merges its segment files on exit (2.5 s for 30,000 messages on a busy
+        # 2-core machine): give it time before SIGKILL (which would still leave a valid bag)
+        codes: dict[str, int | None] = {
+            name: p.stop(timeout_s=120.0 if name == 'recorder_node' else 10.0)
+            for name, p in procs.items()}
         for name in ['ecn_node', 'evaluator_node', 'replay_node'] + (
                 ['recorder_node'] if recording else []):
             codes.setdefault(name, None)  # never started (an earlier node failed)
