@@ -24,11 +24,15 @@ Exit codes: 0 success, 2 bad input (bags, models, arguments), 1 nothing evaluate
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 from exo_controller.core.errors import ExoControllerError
+
+#: Largest accepted peak cross-correlation search range, s (a stride is about 1 s).
+MAX_LAG_LIMIT_S = 2.0
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -54,7 +58,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument('--baselines', action='store_true',
                         help='also evaluate baseline_ridge and baseline_phase (fitted on the '
                              'bundled Schwartz curves) on every evaluated trial')
-    parser.add_argument('--max-lag-s', type=float, default=0.2,
+    parser.add_argument('--max-lag-s', type=parse_max_lag, default=0.2,
                         help='search range of the peak cross-correlation, s (default 0.2)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
@@ -73,6 +77,29 @@ def parse_delays(text: str) -> list[float]:
     if not values or any(not (0.0 <= v <= 1.0) for v in values):
         raise argparse.ArgumentTypeError(f'delays must be 0..1 s, found {text!r}')
     return values
+
+
+def parse_max_lag(text: str) -> float:
+    """Parse the peak search range: a finite number of seconds in 0..2 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected seconds like 0.2, found {text!r}') from None
+    if not 0.0 <= value <= MAX_LAG_LIMIT_S:
+        raise argparse.ArgumentTypeError(f'max lag must be 0..{MAX_LAG_LIMIT_S:g} s, found '
+                                         f'{text!r}')
+    return value
+
+
+def no_cycle_notes(records: list[dict]) -> list[str]:
+    """One line per trial without a complete gait cycle (its phase profiles stay empty)."""
+    seen = {}
+    for rec in records:
+        if not (rec['n_cycles']['left'] or rec['n_cycles']['right']):
+            seen[(rec['subject'], rec['condition'])] = rec['n_samples']
+    return [f'no complete gait cycle in {s}/{c} ({n} samples, {n / 100:.2f} s): its profile '
+            'figures stay empty (cycles run from one maximum hip flexion to the next)'
+            for (s, c), n in sorted(seen.items())]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,6 +122,10 @@ def run(args: argparse.Namespace) -> int:
             return 2
         if not args.models.is_dir():
             err(f'error: {args.models}: models folder not found')
+            return 2
+        args.out.mkdir(parents=True, exist_ok=True)
+        if not os.access(args.out, os.W_OK):
+            err(f'error: {args.out}: output folder is not writable')
             return 2
         root = args.bags if args.bags.is_dir() and bags != [args.bags] else args.bags.parent
         names = [str(b.relative_to(root)) for b in bags]
@@ -119,10 +150,15 @@ def run(args: argparse.Namespace) -> int:
             result.records, settings=settings, models=result.models,
             inputs={'root': args.bags.resolve().name, 'bags': names, 'n_trials': len(bags)},
             skipped=result.skipped)
+        for note in no_cycle_notes(result.records):
+            err(f'note: {note}')
         written = write_outputs(document, args.out, figures=not args.no_figures,
                                 profiles=result.profiles if not args.no_figures else None)
     except (ExoEvalError, ExoControllerError) as exc:
         err(f'error: {exc}')
+        return 2
+    except OSError as exc:
+        err(f'error: cannot write to {args.out} ({exc.strerror or exc})')
         return 2
     total_s = time.perf_counter() - start
     print(f'evaluated {len(result.records)} trial evaluations ({len(bags)} bags, '

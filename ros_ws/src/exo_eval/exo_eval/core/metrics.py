@@ -28,7 +28,7 @@ from scipy import fft as sp_fft
 from exo_controller.core.features import HISTORY_LEN, JOINT_NAMES, SAMPLE_RATE_HZ
 
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.inference import delay_samples
+from exo_eval.core.inference import delay_samples, history_invalid, samples_in_range
 from exo_eval.core.trial import Trial
 
 #: Default search range of the peak cross-correlation, s (+/- 20 samples at 100 Hz).
@@ -451,7 +451,8 @@ class BatchArrays:
     :param power: ``{'gt', 'pred'}`` -> (3, D, 6) = (MP, MPP, MNP) in W/kg, Eq. 3-5 over the
         samples where both powers are valid.
     :param n_valid: (D,) rows where both powers of all four joints are valid.
-    :param coverage: (D,) fraction of the expected ground-truth samples with a prediction.
+    :param coverage: (D,) fraction of the expected ground-truth samples with a prediction
+        made from usable (in-range) kinematics.
     """
 
     r0: np.ndarray
@@ -536,13 +537,18 @@ def batch_arrays(trial: Trial, predicted_torque_nm: Sequence[np.ndarray], *,
         power[who] = np.stack([mpp + mnp, mpp, mnp])                            # (3, D, 6)
 
     # coverage: ground-truth samples after the expected gap (warm-up + delay) with a prediction
+    # made from usable kinematics (a window with a rejected sample gives the controller's zero,
+    # which is a command but not a prediction)
     gt_ok = np.isfinite(ref_rows[:n_joints])                                    # (4, N)
     pred_ok = np.isfinite(pred_rows[:, :n_joints])                              # (D, 4, N)
+    usable = ~history_invalid(samples_in_range(trial.angle_rad, trial.velocity_rad_s))  # (N,)
     coverage = np.zeros(n_pred)
     for i, delay in enumerate(delays_s):
-        skip = min(n, HISTORY_LEN - 1 + delay_samples(delay))
+        d = delay_samples(delay)
+        skip = min(n, HISTORY_LEN - 1 + d)
         expected = gt_ok[:, skip:]
         n_expected = np.count_nonzero(expected)
         if n_expected:
-            coverage[i] = np.count_nonzero(expected & pred_ok[i, :, skip:]) / n_expected
+            made = pred_ok[i, :, skip:] & usable[skip - d:n - d]
+            coverage[i] = np.count_nonzero(expected & made) / n_expected
     return BatchArrays(r[..., max_lag], peak, lag, power, n_valid, coverage)

@@ -26,9 +26,10 @@ Trial record (contract field names; floats rounded to 6 decimals, NaN -> null)::
 ``model_role``: :func:`exo_eval.core.conditions.model_role`. ``n_valid``: samples (rows) where
 the ground-truth and predicted power of all four joints are valid. ``coverage``: fraction of
 ground-truth-valid samples after the expected gap (3 warm-up rows + the torque delay) that have
-a finite prediction; ``incomplete`` = coverage < ``min_coverage``. The zero-lag coefficient is
-the lag-0 entry of the same masked sums as the peak (equal to a two-pass Pearson within
-~1e-12).
+a finite prediction made from in-range kinematics (a window holding a rejected sample gets the
+controller's zero torque, which does not count); ``incomplete`` = coverage < ``min_coverage``.
+The zero-lag coefficient is the lag-0 entry of the same masked sums as the peak (equal to a
+two-pass Pearson within ~1e-12).
 """
 
 from __future__ import annotations

@@ -217,6 +217,12 @@ def report_markdown(document: dict, figures: list[FigureInfo]) -> str:
     lines.append(f'- {len(trials)} trial evaluation(s) (trial x model x torque delay); '
                  f"{sum(1 for t in trials if t.get('incomplete'))} flagged incomplete "
                  f"(coverage < {settings.get('min_coverage', 0.95)}).")
+    no_cycle = sorted({(t['subject'], t['condition']) for t in trials
+                       if not (t['n_cycles']['left'] or t['n_cycles']['right'])})
+    if no_cycle:
+        lines.append(f'- {len(no_cycle)} trial(s) without a complete gait cycle (cycles run '
+                     'from one maximum hip flexion to the next), so their phase profiles are '
+                     'empty: ' + ', '.join(f'{s}/{c}' for s, c in no_cycle) + '.')
     skipped = document.get('skipped', [])
     if skipped:
         lines.append(f'- {len(skipped)} trial(s) skipped:')

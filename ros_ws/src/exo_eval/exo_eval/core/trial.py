@@ -60,12 +60,13 @@ class Trial:
         if not isinstance(self.subject, str) or not self.subject:
             raise ValueError(f'Trial subject must be a non-empty string, found {self.subject!r}')
         parse_condition(self.condition)
-        for name in ('mass_kg', 'slope_deg') + (('speed_mps',) if self.speed_mps is not None
-                                                else ()):
+        numbers = ('mass_kg', 'slope_deg') + (('speed_mps',) if self.speed_mps is not None
+                                              else ())
+        for name in numbers:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
-                                                                  np.integer)) \
-                    or not math.isfinite(value):
+            is_number = isinstance(value, (int, float, np.floating, np.integer)) and \
+                not isinstance(value, bool)
+            if not is_number or not math.isfinite(value):
                 raise ValueError(f'Trial {self.subject}/{self.condition}: {name} must be a '
                                  f'finite number, found {value!r}')
         n = len(self.time_s)
