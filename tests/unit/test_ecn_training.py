@@ -173,9 +173,12 @@ def test_smoke_training_writes_a_loadable_model(tmp_path):
     assert y.shape == (4,) and np.all(np.abs(y) <= 1.0)
 
 
-def test_bad_terrain_is_rejected(tmp_path):
-    with pytest.raises(SystemExit):
-        main(['train-ecn', '--terrain', 'stairs', '--out', str(tmp_path / 'x'), '--smoke'])
+def test_bad_terrain_is_rejected(tmp_path, capsys):
+    assert main(['train-ecn', '--terrain', 'stairs', '--out', str(tmp_path / 'x'),
+                 '--smoke']) == 2
+    err = capsys.readouterr().err
+    assert "'stairs'" in err and 'Traceback' not in err
+    assert not (tmp_path / 'x').exists()
 
 
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
