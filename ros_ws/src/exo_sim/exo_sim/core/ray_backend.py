@@ -84,6 +84,10 @@ def map_jobs(fn: Callable[[T], R], items: Sequence[T], *, workers: int, address:
             pending[task.remote(item)] = i
         done, _ = ray.wait(list(pending), num_returns=1)
         i = pending.pop(done[0])
+        # the next job goes out before this one is reported: no CPU idles on a slow callback
+        if queue:
+            j, item = queue.pop(0)
+            pending[task.remote(item)] = j
         try:
             results[i] = ray.get(done[0])
         except ray.exceptions.RayTaskError as exc:
@@ -133,8 +137,8 @@ class RayWorker:
     def close(self) -> None:
         try:
             self._ray.kill(self.actor)
-        except Exception:  # a dead actor or a cluster already gone: nothing left to stop
-            pass
+        except (self._ray.exceptions.RayError, ValueError, ConnectionError):
+            pass  # a dead actor or a cluster already gone: nothing left to stop
 
 
 def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int, address: str):
