@@ -2,8 +2,8 @@
 
 Subcommands: ``convert gt24``, ``convert opensim``, ``convert ensemble``
 (:mod:`exo_eval.cli_convert`), ``evaluate`` (:mod:`exo_eval.cli_evaluate`), ``transfer``
-(:mod:`exo_eval.cli_transfer`) and ``gait-check`` (:mod:`exo_eval.cli_gait_check`). Exit code 0
-on success, 2 on bad input.
+(:mod:`exo_eval.cli_transfer`), ``gait-check`` (:mod:`exo_eval.cli_gait_check`) and
+``tune-delay`` (:mod:`exo_eval.cli_tune_delay`). Exit code 0 on success, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the full ``exo-eval`` argument parser."""
-    from exo_eval import cli_convert, cli_evaluate, cli_gait_check, cli_ros_replay, cli_transfer
+    from exo_eval import (cli_convert, cli_evaluate, cli_gait_check, cli_ros_replay,
+                          cli_transfer, cli_tune_delay)
 
     parser = argparse.ArgumentParser(prog='exo-eval', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -22,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_evaluate.add_parser(sub)
     cli_transfer.add_parser(sub)
     cli_gait_check.add_parser(sub)
+    cli_tune_delay.add_parser(sub)
     cli_ros_replay.add_parser(sub)
     return parser
 

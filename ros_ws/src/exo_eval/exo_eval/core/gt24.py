@@ -150,7 +150,7 @@ def subject_bases(root: Path) -> list[Path]:
 
 
 def find_subject_dir(root: Path, subject: str) -> Path | None:
-    """The first ``<base>/<subject>`` folder of :func:`subject_bases`, or None."""
+    """Return the first ``<base>/<subject>`` folder of :func:`subject_bases`, or None."""
     for base in subject_bases(root):
         candidate = base / subject
         if candidate.is_dir():
