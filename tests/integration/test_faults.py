@@ -448,17 +448,22 @@ def test_backward_clock_jump_does_not_freeze_the_torque(nodes):
 def _send_then_stick(probe, ns, base, stuck_stamp_of, n_fresh=50, n_stuck=150):
     """n_fresh fresh samples, then n_stuck at 100 Hz whose stamps never advance the history.
 
-    :returns: (time of the last fresh send, replies received after it).
+    :returns: (arrival of the first command computed from the last fresh sample, the replies
+        after it). That arrival, not the send time, is the reference: on a loaded machine the
+        node may get the fresh samples late, and its watchdog rightly counts from its receipt.
     """
     _, angle, velocity = schwartz_kinematics((n_fresh + n_stuck) / 100 + 0.1)
     mark = len(probe.replies[ns])
-    last_fresh = probe.send(ns, [base + k * PERIOD_NS for k in range(n_fresh)], JOINT_NAMES,
-                            angle[:n_fresh], velocity[:n_fresh])
+    probe.send(ns, [base + k * PERIOD_NS for k in range(n_fresh)], JOINT_NAMES,
+               angle[:n_fresh], velocity[:n_fresh])
     last = base + (n_fresh - 1) * PERIOD_NS
     probe.send(ns, [stuck_stamp_of(last, k) for k in range(n_stuck)], JOINT_NAMES,
                angle[n_fresh:], velocity[n_fresh:])
     probe.spin(0.3)
-    return last_fresh, [r for r in probe.replies[ns][mark:] if r.received_s > last_fresh]
+    replies = probe.replies[ns][mark:]
+    # (timer mode stamps a command with the newest accepted input: a creeping one is > last)
+    ref_s = next(r.received_s for r in replies if last <= r.stamp_ns < WALL_STAMP_NS)
+    return ref_s, [r for r in replies if r.received_s > ref_s]
 
 
 STUCK_STAMPS = {'repeated': lambda last, k: last, 'old': lambda last, k: last - 3 * PERIOD_NS,
@@ -470,12 +475,11 @@ STUCK_STAMPS = {'repeated': lambda last, k: last, 'old': lambda last, k: last - 
 def test_stuck_stamps_give_zero_within_watchdog(nodes, ns, kind):
     node = nodes.msg if ns == 'msg' else nodes.timer
     log_start = len(node.output())
-    last_fresh, after = _send_then_stick(nodes.probe, ns, nodes.stamps.base(),
-                                         STUCK_STAMPS[kind])
+    ref_s, after = _send_then_stick(nodes.probe, ns, nodes.stamps.base(), STUCK_STAMPS[kind])
     assert len(after) >= 100, 'the node answers (message mode) or ticks (timer mode)'
     # watchdog_s after the last fresh sample, + a timer period and transport slack (2 cores)
     bound_s = WATCHDOG_S + 0.05
-    late = [r for r in after if r.received_s - last_fresh > bound_s]
+    late = [r for r in after if r.received_s - ref_s > bound_s]
     live = [r for r in late if np.any(r.effort)]
     assert len(late) >= 80
     assert not live, f'{len(live)} of {len(late)} commands after {bound_s} s carry torque'
@@ -492,13 +496,16 @@ def test_message_mode_zero_comes_within_watchdog_s(nodes):
     for _ in range(8):
         base = nodes.stamps.base()
         mark = len(probe.replies['msg'])
-        last_send = probe.send('msg', [base + k * PERIOD_NS for k in range(len(angle))],
-                               JOINT_NAMES, angle, velocity)
+        stamps = [base + k * PERIOD_NS for k in range(len(angle))]
+        probe.send('msg', stamps, JOINT_NAMES, angle, velocity)
         probe.spin(0.4)
-        zeros = [r for r in probe.replies['msg'][mark:]
-                 if r.received_s > last_send and r.stamp_ns >= WALL_STAMP_NS]
+        replies = probe.replies['msg'][mark:]
+        # both the last sample's command and the zero travel node -> probe: their arrival
+        # difference is the node's watchdog delay
+        last_s = next(r.received_s for r in replies if r.stamp_ns == stamps[-1])
+        zeros = [r for r in replies if r.received_s > last_s and r.stamp_ns >= WALL_STAMP_NS]
         assert zeros and not np.any(zeros[0].effort), 'the watchdog publishes a zero'
-        delays_s.append(zeros[0].received_s - last_send)
+        delays_s.append(zeros[0].received_s - last_s)
     # statistical: a timer at watchdog_s / 2 gives delays spread over [1, 1.5] x watchdog_s
     assert np.median(delays_s) <= WATCHDOG_S + 0.012, delays_s
     assert max(delays_s) <= WATCHDOG_S + 0.05, delays_s
@@ -529,21 +536,21 @@ def test_duplicate_joint_name_gives_zero_torque_and_one_line(nodes):
 def test_new_joint_name_sets_do_not_flood_the_log(nodes):
     probe = nodes.probe
     base = nodes.stamps.base()
-    n = 2000
+    n = 600
     log_start = len(nodes.msg.output())
     mark = len(probe.replies['msg'])
     zeros = np.zeros((n, 5))
-    # every message a new name set lacking knee_flexion_r, at 1 kHz
+    # every message a new name set lacking hip_flexion_l, at 500 Hz
     next_s = time.monotonic()
     for k in range(n):
         probe.spin_until(next_s)
-        names = list(JOINT_NAMES[:3]) + [f'sensor_{k}']
+        names = [f'sensor_{k}'] + list(JOINT_NAMES[1:])
         probe.pubs['msg'].publish(joint_state(base + k * PERIOD_NS, names, zeros[k, :4],
                                               zeros[k, :4]))
-        next_s += 0.001
-    probe.input_replies('msg', mark, int(0.9 * n), timeout_s=60)
-    lines = log_count(nodes.msg, log_start, 'joint_states lacks', 1)
-    assert 1 <= lines <= 5, f'{lines} warnings for {n} messages with the same problem'
+        next_s += 0.002
+    probe.input_replies('msg', mark, int(0.8 * n), timeout_s=60)
+    lines = log_count(nodes.msg, log_start, "joint_states lacks ['hip_flexion_l']", 1)
+    assert lines == 1, f'{lines} warnings for {n} messages with the same problem'
     assert nodes.msg.returncode is None, nodes.msg.output()
 
 

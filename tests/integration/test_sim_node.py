@@ -186,7 +186,10 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
 def test_bad_setting_exits_2_and_says_why(tmp_path, ros_domain, params, words):
     sim = NodeProcess('exo_sim', 'sim_node', env=ros_env(ros_domain),
                       log_path=tmp_path / 'sim_node.log', params=params)
-    code = sim.wait(60)
+    try:
+        code = sim.wait(60)
+    finally:
+        sim.stop(signal.SIGKILL)  # a node that accepted the setting must not outlive the test
     out = sim.output()
     assert code == 2, out
     assert 'sim_node: cannot start' in out, out

@@ -87,14 +87,19 @@ def test_joint_mapper_cache_is_bounded():
 
 
 def test_problem_log_once_per_problem_and_rate_limited():
-    log = ProblemLog(max_problems=4, min_interval_s=1.0)
+    log = ProblemLog(max_problems=4, burst=2, lines_per_s=1.0, relog_after_s=60.0)
     assert log.report('a', 0.0) == 0
-    assert log.report('a', 5.0) is None           # the same problem: logged once
-    assert log.report('b', 5.5) == 0
-    logged = [log.report(('new', k), 5.5 + k * 0.0009) for k in range(1, 1001)]
-    assert logged.count(None) == 1000              # a flood of new problems within 1 s
-    assert log.report('c', 6.6) == 1000            # the next line says how many were held back
-    assert len(log) == 3
-    for k in range(100):                           # memory stays bounded
-        log.report(('more', k), 10.0 + 2 * k)
-    assert len(log) == 4
+    assert log.report('b', 0.1) == 0               # distinct problems together: both logged
+    assert log.report('a', 5.0) is None            # the same problem: logged once
+    logged = [log.report(('new', k), 5.0 + k * 0.0005) for k in range(1000)]
+    assert logged.count(None) == 998               # a flood of new problems: the burst only
+    assert log.report('c', 6.6) == 998             # the next line says how many were held back
+    assert len(log) == 4                           # memory stays bounded
+    assert log.report('c', 30.0) is None
+    assert log.report('c', 70.0) == 0              # a reminder after relog_after_s
+
+
+def test_problem_log_sustained_rate():
+    log = ProblemLog(burst=5, lines_per_s=1.0)
+    lines = sum(log.report(k, k * 0.001) is not None for k in range(10_000))  # 10 s of floods
+    assert 5 <= lines <= 5 + 10 + 1
