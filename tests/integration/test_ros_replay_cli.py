@@ -45,6 +45,7 @@ def test_replays_the_sample_bag_evaluates_and_records_it(ros_domain, tmp_path):
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts['/joint_states'] == counts['/biomech/joint_moments'] == n
     assert counts['/exo/torque_command'] >= n
+    assert counts['/replay/status'] >= 1 and counts['/recorder/status'] >= 1  # for the layout
 
 
 @pytest.mark.slow

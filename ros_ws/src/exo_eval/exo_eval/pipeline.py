@@ -131,8 +131,14 @@ def launch_replay(launch: ReplayLaunch,
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     recorder_status: list[tuple[float, int]] = []
-    probe.create_subscription(String, 'recorder/status', lambda m: recorder_status.append(
-        (time.monotonic(), json.loads(m.data)['received'])), 10)
+
+    def on_recorder_status(msg: String) -> None:
+        # the status topics go on while the data streams have ended: count the data only
+        topics = json.loads(msg.data)['topics']
+        recorder_status.append((time.monotonic(), sum(
+            counts['received'] for topic, counts in topics.items()
+            if topic.lstrip('/') not in STATUS_TOPICS)))
+    probe.create_subscription(String, 'recorder/status', on_recorder_status, 10)
 
     def start(package: str, name: str, params: dict) -> None:
         progress(f'starting {name}')
