@@ -11,6 +11,7 @@ logging). A command older than ``watchdog_s`` of simulated time gives zero torqu
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 import math
 from typing import Sequence
@@ -70,7 +71,7 @@ class ExoCommandInput:
         """Take a command received at sim time ``now_s``; False (and zero torque) if invalid."""
         if len(names) != len(efforts):
             return self._reject('lengths', f'{len(names)} names but {len(efforts)} efforts')
-        repeated = sorted({n for n in names if list(names).count(n) > 1})
+        repeated = sorted(n for n, count in Counter(names).items() if count > 1)
         if repeated:
             # which of the values would be meant is unknowable: never take one silently
             return self._reject('duplicate', f'joints {repeated} named more than once')
