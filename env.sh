@@ -35,7 +35,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST
 # earlier source's profile is taken back.
 _exo_profile="$_exo_root/config/fastdds_localhost.xml"
 if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = "LOCALHOST" ]; then
-  if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]; then
+  if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ] \
+      && [ -f "$_exo_profile" ]; then
     # Fast DDS 2.x reads the first name, 3.x the second
     export FASTRTPS_DEFAULT_PROFILES_FILE="$_exo_profile"
     export FASTDDS_DEFAULT_PROFILES_FILE="$_exo_profile"
