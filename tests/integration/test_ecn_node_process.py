@@ -207,8 +207,7 @@ def test_integer_parameters_start_and_a_misspelt_one_is_named(tmp_path, ros_doma
     ({'slew_rate_nm_s': -1.0}, ["'slew_rate_nm_s'", '>= 0']),
     ({'rate_hz': 'fast'}, ["'rate_hz'", 'a number, not str']),
 ])
-def test_bad_parameter_exits_2_without_traceback(tmp_path, ros_domain, model_dir, params,
-                                                  words):
+def test_bad_parameter_exits_2_without_traceback(tmp_path, ros_domain, model_dir, params, words):
     node = start_ecn(tmp_path, ros_domain, model=str(model_dir), **params)
     code = node.wait(60)
     out = node.output()

@@ -238,8 +238,8 @@ def _publish_commands(node, pub, names, efforts, count):
         rclpy.spin_once(node, timeout_sec=0.01)
 
 
-def test_integer_settings_run_and_bad_commands_are_logged_per_problem(tmp_path, ros_domain,
-                                                                        rclpy_init):
+def test_integer_settings_run_and_bad_commands_are_logged_per_problem(
+        tmp_path, ros_domain, rclpy_init):
     node = rclpy.create_node('command_probe')
     pub = node.create_publisher(JointState, 'exo/torque_command',
                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
