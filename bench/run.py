@@ -69,6 +69,11 @@ def _sim():
     return sim.run()
 
 
+def _training():
+    from bench import training
+    return training.run()
+
+
 #: name -> (function, the headline result keys it fills), in run order.
 BENCHMARKS = {
     'inference': (_inference, ('inference_us', 'inference_max_abs_diff')),
@@ -77,6 +82,7 @@ BENCHMARKS = {
     'replay_max_rate': (_replay, ('replay_max_rate',)),
     'offline': (_offline, ('offline_samples_per_s', 'paper_study_s')),
     'sim': (_sim, ('sim_real_time_factor',)),
+    'training': (_training, ('training_steps_per_s',)),
 }
 
 
@@ -176,6 +182,7 @@ def markdown(results: dict) -> str:
     inf = results.get('inference_us') or {}
     lat = results.get('node_latency') or {}
     tim = results.get('timer') or {}
+    train = results.get('training_steps_per_s') or {}
     skipped = {**results.get('skipped', {}), **results.get('failed', {})}
 
     def note(key: str, text: str = '') -> str:
@@ -217,6 +224,9 @@ def markdown(results: dict) -> str:
         ('simulation with human policy, real-time factor',
          _fmt(results.get('sim_real_time_factor'), 'x'), '>= 10x',
          note('sim_real_time_factor', 'ECN in the loop')),
+        ('PPO training, 1 / 2 worker processes',
+         f"{_fmt(train.get('workers_1'), '', 0)} / {_fmt(train.get('workers_2'), '', 0)} "
+         'env steps/s', 'ratio >= 1.7', note('training_steps_per_s', _training_note(results))),
     ]
     lines = ['| figure | value | target | notes |', '|---|---|---|---|']
     lines += [f'| {a} | {b} | {c} | {d} |' for a, b, c, d in rows]
@@ -271,6 +281,17 @@ def _notes(results: dict) -> str:
     return '\nNotes:\n\n' + '\n'.join(f'- {n}' for n in notes) + '\n'
 
 
+def _training_note(results: dict) -> str:
+    detail = results.get('training_detail') or {}
+    if not detail:
+        return ''
+    loads = [v for runs in (detail.get('runs') or {}).values() for r in runs
+             for v in r.get('load_average_1m', [])]
+    return (f"ratio {detail.get('ratio_workers_2_to_1')}; collection + update, planar human, "
+            f"{detail.get('n_envs')} envs; load average {min(loads, default=0)}-"
+            f"{max(loads, default=0)} during the runs")
+
+
 def _replay_note(results: dict) -> str:
     detail = results.get('replay_detail') or {}
     tried = detail.get('rates_tried') or []
@@ -287,12 +308,15 @@ def summary_line(results: dict, names: list[str], wall_s: float) -> str:
     """One line: what ran, the headline figures, skips and failures."""
     lat = results.get('node_latency') or {}
     inf = results.get('inference_us') or {}
+    train = results.get('training_steps_per_s') or {}
     parts = [f"numpy {_fmt(inf.get('numpy'), ' us')}",
              f"ratio_p50 {_fmt(lat.get('ratio_p50'), '', 2)}",
              f"timer {_fmt((results.get('timer') or {}).get('mean_period_ms'), ' ms', 2)}",
              f"replay {_fmt(results.get('replay_max_rate'), 'x')}",
              f"offline {_fmt(results.get('offline_samples_per_s'), '/s')}",
-             f"sim {_fmt(results.get('sim_real_time_factor'), 'x')}"]
+             f"sim {_fmt(results.get('sim_real_time_factor'), 'x')}",
+             f"training w1/w2 {_fmt(train.get('workers_1'), '', 0)}/"
+             f"{_fmt(train.get('workers_2'), '', 0)}"]
     return (f"bench: {len(names)} benchmark(s) in {wall_s:.0f} s: {', '.join(parts)}; "
             f"{len(results.get('skipped', {}))} skipped, {len(results.get('failed', {}))} failed"
             f' -> {RESULTS_JSON.relative_to(REPO_ROOT)}, {RESULTS_MD.relative_to(REPO_ROOT)}')
