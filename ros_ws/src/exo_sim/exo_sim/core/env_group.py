@@ -31,9 +31,11 @@ class EnvGroup:
         return self.envs[0].observation_space, self.envs[0].action_space
 
     def step(self, actions: Sequence[np.ndarray]) -> list[tuple]:
-        """Step every environment with its action; one (obs, reward, done, info, reset_info)
-        per environment; a finished episode is reset at once and its last observation goes to
-        ``info['terminal_observation']``.
+        """Step every environment with its action.
+
+        :returns: one (obs, reward, done, info, reset_info) per environment; a finished
+            episode is reset at once and its last observation goes to
+            ``info['terminal_observation']``.
         """
         out = []
         for env, action in zip(self.envs, actions):
@@ -86,7 +88,10 @@ class GroupWorker(Protocol):
         """Start ``EnvGroup.<method>(*args)`` in the worker."""
 
     def result(self) -> Any:
-        """Wait for the submitted call. :raises WorkerLostError, WorkerError:"""
+        """Wait for the submitted call and return its result.
+
+        :raises WorkerLostError: the worker died. :raises WorkerError: the call raised.
+        """
 
     def close(self) -> None:
         """Stop the worker (never raises)."""

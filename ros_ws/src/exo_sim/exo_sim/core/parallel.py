@@ -94,7 +94,7 @@ def split_groups(n_items: int, n_groups: int) -> list[range]:
 
 
 def forkserver_context() -> mp.context.BaseContext:
-    """The ``forkserver`` multiprocessing context with the simulator preloaded (see module)."""
+    """Return the ``forkserver`` multiprocessing context, simulator preloaded (module doc)."""
     ctx = mp.get_context('forkserver')
     ctx.set_forkserver_preload(PRELOAD_MODULES)
     return ctx

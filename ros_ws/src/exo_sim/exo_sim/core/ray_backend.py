@@ -1,4 +1,4 @@
-"""Ray forms of :func:`exo_sim.core.parallel.map_jobs` and :func:`exo_sim.core.vec_env.make_vec_env`.
+"""Ray forms of :func:`~exo_sim.core.parallel.map_jobs` and the PPO VecEnv (vec_env.py).
 
 Imported only when a command is given ``--ray-address``; nothing else in exo_sim imports Ray.
 
@@ -61,7 +61,7 @@ def connect(address: str, *, num_cpus: int | None = None) -> None:
 
 
 def cluster_cpus() -> int:
-    """CPUs of the alive nodes of the joined cluster (at least 1)."""
+    """Return the CPUs of the alive nodes of the joined cluster (at least 1)."""
     import ray
     return max(1, int(ray.cluster_resources().get('CPU', 1)))
 
@@ -142,7 +142,7 @@ class RayWorker:
 
 
 def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int, address: str):
-    """GroupedVecEnv whose groups are Ray actors: ``min(workers, cluster CPUs)`` of them.
+    """Build a GroupedVecEnv whose groups are Ray actors, ``min(workers, cluster CPUs)``.
 
     The environments' results do not depend on the number of groups (vec_env module doc).
     """

@@ -137,7 +137,7 @@ class GroupedVecEnv(VecEnv):
 
 def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int = 1,
                  ray_address: str | None = None):
-    """VecEnv for PPO: DummyVecEnv (1 worker, no Ray), else a :class:`GroupedVecEnv`.
+    """Build the VecEnv for PPO: DummyVecEnv (1 worker, no Ray), else a GroupedVecEnv.
 
     :param workers: worker processes (or Ray actors), capped at ``len(env_fns)``.
     :param ray_address: run the groups as Ray actors on this cluster (``local`` = a Ray
@@ -152,5 +152,3 @@ def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int = 1,
         from stable_baselines3.common.vec_env import DummyVecEnv
         return DummyVecEnv(list(env_fns))
     return GroupedVecEnv(env_fns, workers)
-
-

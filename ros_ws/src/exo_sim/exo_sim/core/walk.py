@@ -139,8 +139,10 @@ TABLE_SLOPES_DEG = (-10.0, -5.0, 0.0, 5.0, 10.0)
 
 @dataclass(frozen=True)
 class TableWalk:
-    """One walk of the walk table: body name, height m, mass kg, speed m/s, slope deg,
-    simulated duration s, human policy (None = reference PD only), ECN model (None = exo off).
+    """One walk of the walk table.
+
+    Body name, height m, mass kg, speed m/s, slope deg, simulated duration s, human policy
+    (None = reference PD only), ECN model name or folder (None = exo off).
     """
 
     body: str
@@ -157,7 +159,7 @@ class TableWalk:
 def table_walks(duration_s: float, *, policy: WalkPolicy | None, ecn: str | None = None,
                 speeds=TABLE_SPEEDS_MPS, slopes=TABLE_SLOPES_DEG, bodies=None,
                 speed_regulation: bool = True) -> list[TableWalk]:
-    """The walks of the table in row order: bodies, then speeds, then slopes."""
+    """Return the walks of the table in row order: bodies, then speeds, then slopes."""
     return [TableWalk(body=body, height_m=height, mass_kg=mass, speed_mps=speed,
                       slope_deg=slope, duration_s=duration_s, policy=policy, ecn=ecn,
                       speed_regulation=speed_regulation)
