@@ -14,6 +14,7 @@ COPY requirements-docker.txt ./
 RUN pip3 install --no-cache-dir --break-system-packages -r requirements-docker.txt
 
 COPY docker docker
+COPY config config
 COPY ros_ws/src ros_ws/src
 COPY models models
 COPY data data
@@ -25,8 +26,11 @@ COPY env.sh Makefile README.md ./
 RUN source /opt/ros/jazzy/setup.bash \
     && colcon build --base-paths ros_ws/src --build-base ros_ws/build --install-base ros_ws/install
 
+# Nodes stay on this machine: discovery range and a loopback/shared-memory transport profile.
 ENV EXO_MODELS_DIR=/opt/exo/models \
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+    FASTRTPS_DEFAULT_PROFILES_FILE=/opt/exo/config/fastdds_localhost.xml \
+    FASTDDS_DEFAULT_PROFILES_FILE=/opt/exo/config/fastdds_localhost.xml \
     PATH=/opt/exo/bin:$PATH
 RUN printf 'source /opt/ros/jazzy/setup.bash\nsource /opt/exo/ros_ws/install/setup.bash\n' \
     >> /etc/bash.bashrc
