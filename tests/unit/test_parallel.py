@@ -16,8 +16,8 @@ import pytest
 from exo_sim.core.env import ExoWalkEnv, TaskRanges
 from exo_sim.core.env_group import ProcessWorker
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.parallel import (check_ray_address, check_workers, map_jobs, split_groups,
-                                   WorkerLostError)
+from exo_sim.core.parallel import map_jobs
+from exo_sim.core.workers import check_ray_address, check_workers, split_groups, WorkerLostError
 from exo_sim.core.runner import default_policy_dir, resolve_policy
 
 # episodes of 15 steps (0.15 s) and falls: resets inside the compared window

@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from exo_sim.cli_options import add_scale_out_options, resolve_workers
+
 
 def _add_train(sub) -> None:
     p = sub.add_parser('train-hcn', help='train the human control policy with PPO')
@@ -52,37 +54,6 @@ def _add_train(sub) -> None:
     p.set_defaults(func=_run_train)
 
 
-def add_scale_out_options(p, workers_help: str) -> None:
-    """Register ``--workers`` and ``--ray-address`` (docs/scaling.md) on a subcommand."""
-    p.add_argument('--workers', type=int, default=None,
-                   help=f'{workers_help} (default: the cores of this machine, or with '
-                   '--ray-address the CPUs of the cluster)')
-    p.add_argument('--ray-address', default=None, metavar='ADDRESS',
-                   help="run on a Ray cluster: HOST:PORT of its head, 'auto' (the cluster "
-                   "this machine joined) or 'local' (a Ray instance in this process)")
-
-
-def resolve_workers(args, command: str) -> int | None:
-    """``--workers``, or its default (cores; the cluster's CPUs with --ray-address).
-
-    :returns: the count, or None after printing a one-line error (the caller exits 2).
-    """
-    from exo_sim.core.errors import ConfigError
-    from exo_sim.core.parallel import available_cpus, check_ray_address, check_workers
-    try:
-        check_ray_address(args.ray_address)
-        if args.workers is not None:
-            return check_workers(args.workers, what='--workers')
-        if args.ray_address is None:
-            return available_cpus()
-        from exo_sim.core import ray_backend
-        ray_backend.connect(args.ray_address)
-        return ray_backend.cluster_cpus()
-    except ConfigError as exc:
-        print(f'{command}: {exc}', file=sys.stderr)
-        return None
-
-
 def _stop_on_sigterm(signum, frame) -> None:
     raise KeyboardInterrupt(f'signal {signum}')
 
@@ -114,7 +85,7 @@ def _run_train(args) -> int:
             {'total_steps': args.steps, 'n_envs': args.n_envs, 'checkpoint_s': args.checkpoint_s})
     from dataclasses import replace
     from exo_sim.core.errors import ConfigError
-    from exo_sim.core.parallel import WorkerLostError
+    from exo_sim.core.workers import WorkerLostError
     workers = resolve_workers(args, 'train-hcn')
     if workers is None:
         return 2

@@ -63,7 +63,7 @@ def add_parser(sub) -> None:
     p.add_argument('--smoke', action='store_true',
                    help='CI smoke: 1 iteration, 2 episodes of 2 s, 200 Adam steps per '
                    'network, distillation on 1 episode with 100 steps')
-    from exo_sim.cli import add_scale_out_options
+    from exo_sim.cli_options import add_scale_out_options
     add_scale_out_options(p, 'processes collecting the episodes of a run, or for a grid the '
                           'runs at once; the data do not depend on it')
     p.set_defaults(func=run)
@@ -71,7 +71,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     """Train; exit 0 on success, 2 on bad settings or an unreadable policy."""
-    from exo_sim.cli import resolve_workers
+    from exo_sim.cli_options import resolve_workers
     from exo_sim.core.ecn_grid import parse_seeds, parse_terrains
     from exo_sim.core.ecn_training import train_ecn, TrainEcnConfig
     from exo_sim.core.errors import ExoSimError

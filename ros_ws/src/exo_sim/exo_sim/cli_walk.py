@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
     t.add_argument('--no-speed-regulation', action='store_true',
                    help='give the policy the commanded speed unchanged (no outer speed loop)')
     t.add_argument('--out', required=True, help='output folder (table.json, table.md)')
-    from exo_sim.cli import add_scale_out_options
+    from exo_sim.cli_options import add_scale_out_options
     add_scale_out_options(t, 'walks run at once, each in its own process (or Ray task); the '
                           'rows do not depend on it')
     t.set_defaults(func=run_table)
@@ -48,7 +48,7 @@ def add_parser(sub) -> None:
 def run_table(args) -> int:
     """Run the walk table; writes table.json and table.md; exit 2 on bad settings."""
     import time
-    from exo_sim.cli import resolve_workers
+    from exo_sim.cli_options import resolve_workers
     from exo_sim.core.errors import ExoSimError
     from exo_sim.core.runner import resolve_policy
     from exo_sim.core.walk import run_walk_table, walk_table_markdown

@@ -45,8 +45,10 @@ class JointMapper:
         self._cache: OrderedDict[tuple[str, ...], np.ndarray | None] = OrderedDict()
 
     def indices(self, message_names: list[str] | tuple[str, ...]) -> np.ndarray | None:
-        """Return (4,) indices into the message arrays, or None when a joint is missing or
-        any name occurs more than once."""
+        """Return (4,) indices into the message arrays, or None for unusable names.
+
+        None when a joint is missing or any name occurs more than once.
+        """
         key = tuple(message_names)
         if key in self._cache:
             self._cache.move_to_end(key)
@@ -72,8 +74,10 @@ class JointMapper:
         return sorted(n for n, count in Counter(message_names).items() if count > 1)
 
     def select(self, message_names, values) -> np.ndarray | None:
-        """Pick (4,) values in JOINT_NAMES order; None if a joint or a value is missing or a
-        name repeats."""
+        """Pick (4,) values in JOINT_NAMES order, or None for an unusable message.
+
+        None when a joint or a value is missing or a name repeats.
+        """
         idx = self.indices(message_names)
         if idx is None or len(values) < len(message_names):
             return None

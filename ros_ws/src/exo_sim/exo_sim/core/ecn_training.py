@@ -50,7 +50,7 @@ from exo_sim.core.ecn_distill import distill_ecn, DistillConfig, MeanEcn
 from exo_sim.core.ecn_fit import (evaluate_loss, fit_ecn, fold_scaler, InputScaler,
                                   normalized_target, W_REG)
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.parallel import check_ray_address, check_workers
+from exo_sim.core.workers import check_ray_address, check_workers
 from exo_sim.core.runner import resolve_policy
 from exo_sim.core.sensors import PELVIS_TILT_RAD
 

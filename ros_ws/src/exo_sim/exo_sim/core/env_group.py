@@ -14,7 +14,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from exo_sim.core.parallel import forkserver_context, WorkerError, WorkerLostError
+from exo_sim.core.workers import forkserver_context, WorkerError, WorkerLostError
 
 
 class EnvGroup:

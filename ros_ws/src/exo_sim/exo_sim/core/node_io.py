@@ -114,7 +114,7 @@ def _require(name: str, value: object, ok: bool, requirement: str) -> None:
 
 
 def sim_node_config(p: dict) -> SimNodeConfig:
-    """Validated sim_node settings from type-checked parameter values (name -> value).
+    """Validate sim_node settings from type-checked parameter values (name -> value).
 
     Every number must be finite (a NaN slope would pass the range checks and make the human
     fall every step); ``seed`` in [0, MAX_SEED]; ``actuation_delay_s`` in

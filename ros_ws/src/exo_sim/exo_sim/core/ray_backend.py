@@ -8,7 +8,7 @@ Imported only when a command is given ``--ray-address``; nothing else in exo_sim
 - PPO environment groups are Ray actors (1 CPU each) stepped by the learner in the driver
   (the same :class:`~exo_sim.core.env_group.EnvGroup` as a local worker process). An actor
   whose node dies is not restarted (its environments' state is gone): the step raises
-  :class:`~exo_sim.core.parallel.WorkerLostError` and ``train-hcn`` resumes from its last
+  :class:`~exo_sim.core.workers.WorkerLostError` and ``train-hcn`` resumes from its last
   checkpoint with new actors on the nodes that are left.
 
 Address: ``local`` starts a Ray instance inside this process (this machine's cores), ``auto``
@@ -22,7 +22,7 @@ from __future__ import annotations
 from typing import Any, Callable, Sequence, TypeVar
 
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.parallel import WorkerError, WorkerLostError
+from exo_sim.core.workers import WorkerError, WorkerLostError
 
 T = TypeVar('T')
 R = TypeVar('R')
@@ -141,16 +141,17 @@ class RayWorker:
             pass  # a dead actor or a cluster already gone: nothing left to stop
 
 
-def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int, address: str):
-    """Build a GroupedVecEnv whose groups are Ray actors, ``min(workers, cluster CPUs)``.
+def actor_groups(n_envs: int, *, workers: int, address: str
+                 ) -> tuple[int, Callable[[Sequence[Callable[[], Any]]], RayWorker]]:
+    """Connect and return ``(groups, start_worker)`` for a GroupedVecEnv of Ray actors.
 
-    The environments' results do not depend on the number of groups (vec_env module doc).
+    ``groups = min(workers, cluster CPUs, n_envs)``; ``start_worker(env_fns)`` starts one
+    actor holding those environments. The environments' results do not depend on the number
+    of groups (vec_env module doc).
     """
     connect(address, num_cpus=workers)
     import ray
     from exo_sim.core.env_group import EnvGroup
-    from exo_sim.core.vec_env import GroupedVecEnv
     actor_class = ray.remote(num_cpus=1, max_restarts=0)(EnvGroup)
-    groups = max(1, min(workers, cluster_cpus(), len(env_fns)))
-    return GroupedVecEnv(env_fns, groups,
-                         start_worker=lambda fns: RayWorker(fns, actor_class))
+    groups = max(1, min(workers, cluster_cpus(), n_envs))
+    return groups, lambda fns: RayWorker(fns, actor_class)

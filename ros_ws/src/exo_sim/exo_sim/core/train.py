@@ -49,7 +49,7 @@ import numpy as np
 
 from exo_sim.core.env import ExoWalkEnv, FULL_RANGES, REWARD_VERSION, TaskRanges
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.parallel import check_ray_address, check_workers
+from exo_sim.core.workers import check_ray_address, check_workers
 from exo_sim.core.policy import save_policy, WalkPolicy
 from exo_sim.core.speed_regulator import SpeedRegulatorConfig
 

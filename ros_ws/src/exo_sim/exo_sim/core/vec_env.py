@@ -19,7 +19,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from exo_sim.core.env_group import GroupWorker, ProcessWorker
-from exo_sim.core.parallel import check_ray_address, check_workers, split_groups
+from exo_sim.core.workers import check_ray_address, check_workers, split_groups
 
 
 class GroupedVecEnv(VecEnv):
@@ -147,7 +147,9 @@ def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int = 1,
     workers = min(check_workers(workers), len(env_fns))
     if check_ray_address(ray_address) is not None:
         from exo_sim.core import ray_backend
-        return ray_backend.make_vec_env(env_fns, workers=workers, address=ray_address)
+        groups, start_worker = ray_backend.actor_groups(len(env_fns), workers=workers,
+                                                        address=ray_address)
+        return GroupedVecEnv(env_fns, groups, start_worker=start_worker)
     if workers == 1:
         from stable_baselines3.common.vec_env import DummyVecEnv
         return DummyVecEnv(list(env_fns))
