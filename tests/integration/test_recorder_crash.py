@@ -119,7 +119,8 @@ def test_bad_topics_exit_2_and_leave_no_bag(ros_domain, tmp_path, topics):
 
 
 def test_integer_for_a_double_is_accepted_and_a_string_is_refused(ros_domain, tmp_path):
-    """`segment_s:=1` starts (stopped by SIGINT: exit 0, bag closed); `segment_s:=abc` exits 2."""
+    """`segment_s:=1` starts (stopped by SIGINT: exit 0, bag closed) and a misspelt parameter is
+    named; `segment_s:=abc` exits 2."""
     bad = subprocess.run(['ros2', 'run', 'exo_eval', 'recorder_node', '--ros-args', '-p',
                           f'out:={tmp_path / "bad"}', '-p', 'segment_s:=abc'],
                          env=ros_env(ros_domain), capture_output=True, text=True, timeout=60)
@@ -130,7 +131,7 @@ def test_integer_for_a_double_is_accepted_and_a_string_is_refused(ros_domain, tm
     rec = NodeProcess('exo_eval', 'recorder_node', env=ros_env(ros_domain),
                       log_path=tmp_path / 'rec.log',
                       params={'out': str(tmp_path / 'ok'), 'segment_s': 1,
-                              'discovery_period_s': 1})
+                              'discovery_period_s': 1, 'segmnt_s': 2.0})
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain)
     node = Node('probe', context=context)
@@ -143,3 +144,5 @@ def test_integer_for_a_double_is_accepted_and_a_string_is_refused(ros_domain, tm
         node.destroy_node()
         rclpy.shutdown(context=context)
     assert (tmp_path / 'ok' / 'metadata.yaml').is_file(), rec.output()
+    assert "'segmnt_s' is not a parameter of recorder_node" in rec.output()
+    assert "did you mean 'segment_s'?" in rec.output()

@@ -6,7 +6,7 @@ place a node's parameters are listed.
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Iterable, Mapping
 
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
@@ -33,10 +33,15 @@ def declare_and_read(node: Node, table: Mapping[str, tuple[object, str]],
                                                                   dynamic_typing=True))
     raw = {name: node.get_parameter(name).value for name in table}
     values = coerce_parameters(raw, table, error)
+    warn_undeclared(node, table)
+    return values
+
+
+def warn_undeclared(node: Node, known: Iterable[str]) -> None:
+    """Log one warning per parameter given to ``node`` that it does not declare (a typo)."""
     # rclpy keeps the overrides it was given (command line, params files, constructor) only in
     # this attribute; there is no public listing of parameters that were given but not declared
     given = [name for name in getattr(node, '_parameter_overrides', {})
              if not name.startswith(_BUILTIN_PREFIXES) and not node.has_parameter(name)]
-    for line in unknown_parameter_warnings(node.get_name(), given, table):
+    for line in unknown_parameter_warnings(node.get_name(), given, known):
         node.get_logger().warning(line)
-    return values

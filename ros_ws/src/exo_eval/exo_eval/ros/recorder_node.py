@@ -30,6 +30,7 @@ from std_msgs.msg import String
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
 from exo_controller.ros.node_main import ends_at_shutdown
+from exo_controller.ros.parameters import warn_undeclared
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.node_config import ParameterError, RecorderConfig
 from exo_eval.core.recording import BagRecorder, DEFAULT_SEGMENT_S, RecordingError
@@ -103,6 +104,7 @@ class RecorderNode(Node):
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, dynamic_typing=True))
         p = {name: _value(self, name) for name in PARAMETERS}
+        warn_undeclared(self, PARAMETERS)
         self.config = RecorderConfig(
             out=str(p['out']), topics=tuple(p['topics']),
             discovery_period_s=float(p['discovery_period_s']), queue_depth=p['queue_depth'],
