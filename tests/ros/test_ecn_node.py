@@ -130,3 +130,23 @@ def test_integers_for_double_parameters_are_accepted(rclpy_init, model_dir):
         assert node.config.controller.max_torque_nm == 30.0
     finally:
         node.destroy_node()
+
+
+def test_delay_table_of_tune_delay_sets_the_output_delay(rclpy_init, model_dir, tmp_path):
+    """The table exo-eval tune-delay writes is what ecn_node loads (format shared)."""
+    import json
+
+    from exo_eval.core.delay_tuning import tune
+    recs = [{'condition': 'incline_5', 'subject': 'A', 'model': 'ecn_incline_5',
+             'model_role': 'matched', 'delay_s': d,
+             'power': {'hip': {'pred': {'MP': mp}}, 'knee': {'pred': {'MP': 0.0}}}}
+            for d, mp in ((0.0, 0.1), (0.08, 0.4), (0.15, 0.2))]
+    table = tmp_path / 'delay_table.json'
+    table.write_text(json.dumps(tune(recs)))
+    node = make_node(model=str(model_dir), delay_table=str(table), condition='incline_5')
+    try:
+        assert node.config.controller.output_delay_s == pytest.approx(0.08)
+    finally:
+        node.destroy_node()
+    with pytest.raises(ConfigError, match="'condition'.*incline_5"):
+        make_node(model=str(model_dir), delay_table=str(table), condition='level_1.2')

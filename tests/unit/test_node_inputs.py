@@ -103,3 +103,28 @@ def test_problem_log_sustained_rate():
     log = ProblemLog(burst=5, lines_per_s=1.0)
     lines = sum(log.report(k, k * 0.001) is not None for k in range(10_000))  # 10 s of floods
     assert 5 <= lines <= 5 + 10 + 1
+
+
+def test_delay_table_sets_the_output_delay_of_the_condition(tmp_path):
+    import json
+    table = tmp_path / 'delay_table.json'
+    table.write_text(json.dumps({'format_version': 1, 'criterion': 'net_power',
+                                 'conditions': {'level_1.2': {'output_delay_s': 0.12},
+                                                'incline_5': {'output_delay_s': 7.0}}}))
+    cfg = ecn_node_config(_ecn_params(delay_table=str(table), condition='level_1.2',
+                                      output_delay_s=0.05))
+    assert cfg.controller.output_delay_s == pytest.approx(0.12)
+    assert ecn_node_config(_ecn_params(output_delay_s=0.05)).controller.output_delay_s == 0.05
+    with pytest.raises(ConfigError, match=r"'condition'.*level_1\.2"):
+        ecn_node_config(_ecn_params(delay_table=str(table), condition='decline_5'))
+    with pytest.raises(ConfigError, match="'condition'"):
+        ecn_node_config(_ecn_params(delay_table=str(table)))
+    with pytest.raises(ConfigError, match='0..1 s'):
+        ecn_node_config(_ecn_params(delay_table=str(table), condition='incline_5'))
+    with pytest.raises(ConfigError, match='readable'):
+        ecn_node_config(_ecn_params(delay_table=str(tmp_path / 'none.json'),
+                                    condition='level_1.2'))
+    (tmp_path / 'other.json').write_text('{"format_version": 7}')
+    with pytest.raises(ConfigError, match='tune-delay'):
+        ecn_node_config(_ecn_params(delay_table=str(tmp_path / 'other.json'),
+                                    condition='level_1.2'))

@@ -5,6 +5,8 @@ ecn_node:
     models_dir: ""
     delay_s: 0.025
     output_delay_s: 0.0
+    delay_table: ""
+    condition: ""
     rate_hz: 100.0
     trigger: timer
     joint_names: [hip_flexion_l, hip_flexion_r, knee_flexion_l, knee_flexion_r]

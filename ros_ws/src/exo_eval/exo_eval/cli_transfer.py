@@ -92,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
     except (ExoEvalError, ExoControllerError, ValueError) as exc:
         err(f'error: {exc}')
         return 2
+    except OSError as exc:
+        err(f'error: cannot write to {args.out} ({exc.strerror or exc})')
+        return 2
     print(text)
     print(f'transfer: {len(bags)} data set(s), {len(result.records)} evaluations, '
           f'{time.perf_counter() - start:.1f} s; wrote {args.out}/transfer.md')

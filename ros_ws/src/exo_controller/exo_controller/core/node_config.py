@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import math
 
 from exo_controller.core.controller import ControllerConfig
+from exo_controller.core.delay_table import output_delay_from_table
 from exo_controller.core.errors import ConfigError
 from exo_controller.core.features import JOINT_NAMES
 
@@ -56,15 +57,24 @@ def ecn_node_config(p: dict) -> EcnNodeConfig:
     """Build the validated config from type-checked parameter values (name -> value).
 
     ``slew_rate_nm_s`` 0 turns the limit off; a negative or non-finite value is refused (it
-    would otherwise turn the limit off without a word).
+    would otherwise turn the limit off without a word). With ``delay_table`` set, the output
+    delay is that table's value for ``condition``
+    (:func:`exo_controller.core.delay_table.output_delay_from_table`).
 
     :raises ConfigError: a value out of its range, naming the parameter.
     """
     slew = float(p['slew_rate_nm_s'])
     if not (math.isfinite(slew) and slew >= 0):
         raise ConfigError('slew_rate_nm_s', slew, '>= 0 N*m/s (0 = no slew limit)')
+    output_delay_s = float(p['output_delay_s'])
+    table, condition = str(p.get('delay_table', '')), str(p.get('condition', ''))
+    if table:
+        if not condition:
+            raise ConfigError('condition', condition, 'a condition label of the delay_table '
+                                                      '(e.g. level_1.2)')
+        output_delay_s = output_delay_from_table(table, condition)
     controller = ControllerConfig(
-        delay_s=float(p['delay_s']), output_delay_s=float(p['output_delay_s']),
+        delay_s=float(p['delay_s']), output_delay_s=output_delay_s,
         max_torque_nm=float(p['max_torque_nm']), watchdog_s=float(p['watchdog_s']),
         slew_rate_nm_s=slew if slew > 0 else None, max_gap_s=float(p['max_gap_s']))
     return EcnNodeConfig(

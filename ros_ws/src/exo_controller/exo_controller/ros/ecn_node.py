@@ -44,6 +44,10 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'delay_s': (0.025, 'Delay parameter fed to the network, s (paper default 25 ms).'),
     'output_delay_s': (0.0, 'Extra delay of the published command, s (delay experiments); '
                             'the command stamp is shifted by it.'),
+    'delay_table': ('', "delay_table.json of exo-eval tune-delay ('' = off): the output delay "
+                        'is taken from it for `condition` instead of output_delay_s.'),
+    'condition': ('', 'Walking condition to look up in delay_table, e.g. level_1.2 or '
+                      'incline_5; a condition the table lacks stops the node at start.'),
     'rate_hz': (100.0, 'Publish rate in timer mode, Hz. The network itself always sees a '
                        '100 Hz history.'),
     'trigger': ('timer', "'timer': publish at rate_hz; 'message': once per joint_states "

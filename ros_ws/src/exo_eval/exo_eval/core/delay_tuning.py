@@ -7,8 +7,9 @@ moves its power toward generation (Fig. 7); the tuned delay is the sweep value w
 positive assistance power. Ties go to the shorter delay. Pure functions of trial records
 (:mod:`exo_eval.core.records`), so the choice is reproducible from metrics.json.
 
-The table is what ecn_node's ``output_delay_s`` takes per condition (the torque delay imposed
-after the network; the network's own delay input is not tuned). Tune on development data only
+The table is what ecn_node loads (``delay_table:=FILE condition:=LABEL``, format
+:mod:`exo_controller.core.delay_table`): the torque delay imposed after the network per
+condition; the network's own delay input is not tuned. Tune on development data only
 (docs/validation.md); apply the table to reporting data.
 """
 
@@ -18,10 +19,11 @@ from collections import defaultdict
 
 import numpy as np
 
+from exo_controller.core.delay_table import TABLE_FORMAT
+
 from exo_eval.core.conditions import condition_sort_key
 
 CRITERIA = ('net_power',)
-TABLE_FORMAT = 1
 
 
 def net_power_w_kg(record: dict) -> float | None:
@@ -74,8 +76,8 @@ def table_markdown(table: dict) -> str:
     """``delay_table.md``: the tuned delay per condition and its gain over the fixed one."""
     lines = ['# Tuned torque delay per condition\n',
              'Criterion: mean net predicted assistance power, hip + knee, W/kg (higher = more '
-             f"generation); gain against the fixed delay {table['fixed_delay_s']:g} s. Set "
-             "ecn_node's `output_delay_s` to the tuned value for the condition.\n",
+             f"generation); gain against the fixed delay {table['fixed_delay_s']:g} s. "
+             "ecn_node loads it: `-p delay_table:=delay_table.json -p condition:=<label>`.\n",
              '| condition | model | tuned delay (s) | net power (W/kg) | at fixed delay | gain |',
              '|---|---|---|---|---|---|']
     for cond, e in table['conditions'].items():
