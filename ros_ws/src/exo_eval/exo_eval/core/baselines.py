@@ -31,13 +31,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from exo_controller.core.features import HISTORY_LEN, JOINT_NAMES, SAMPLE_RATE_HZ, \
-    build_feature_windows
+from exo_controller.core.features import (build_feature_windows, HISTORY_LEN, JOINT_NAMES,
+                                          SAMPLE_RATE_HZ)
 from exo_eval.core import gait
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.inference import history_invalid, samples_in_range
-from exo_eval.core.normative import normative_cycle, normative_trial, periodic_spline, \
-    SPEED_CLASSES
+from exo_eval.core.normative import (normative_cycle, normative_trial, periodic_spline,
+                                     SPEED_CLASSES)
 from exo_eval.core.trial import Trial
 
 #: Baseline names (``model`` of their metrics.json records; contract prefix ``baseline_``).
