@@ -1,8 +1,8 @@
 """The real adult development data sets the transfer check knows, and their conversion.
 
 These are the files of the project's development folder (``shared/data`` beside a developer's
-checkout; not shipped: their reuse terms are not established). A user points ``exo-eval transfer --data``
-at a folder with the same layout. What each set may be used for is written in
+checkout; not shipped: their reuse terms are not established). A user points ``exo-eval
+transfer --data`` at a folder with the same layout. What each set may be used for is written in
 ``docs/validation.md``: development data may choose anything, it never trains an ECN.
 
 - ``winter_slow``, ``winter_natural``, ``winter_fast``: ``winter_adult/winter_<cadence>.csv``,
