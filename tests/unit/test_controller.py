@@ -152,6 +152,20 @@ def test_localhost_discovery_default_respects_user_choice():
     assert apply_localhost_discovery_default(env) == 'LOCALHOST'
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
     assert apply_localhost_discovery_default(env) == 'SUBNET'
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env
+
+
+def test_localhost_default_also_restricts_the_transports_unless_the_user_chose(tmp_path):
+    from exo_controller.core.discovery import apply_localhost_discovery_default
+    env = {}
+    apply_localhost_discovery_default(env)
+    for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        assert env[name].endswith('config/fastdds_localhost.xml')
+        assert '127.0.0.1' in open(env[name]).read()
+    own = {'FASTDDS_DEFAULT_PROFILES_FILE': str(tmp_path / 'mine.xml')}
+    apply_localhost_discovery_default(own)
+    assert own == {'FASTDDS_DEFAULT_PROFILES_FILE': str(tmp_path / 'mine.xml'),
+                   'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
 
 
 def test_dropped_samples_do_not_feed_the_watchdog(policy):
