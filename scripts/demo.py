@@ -48,8 +48,9 @@ def ros_run(models: Path, out: Path, rate: float) -> dict:
 
     lease = DomainLease()
     try:
+        # replay_node publishes reliable; a reliable controller input drops no sample at 5x
         run = run_pipeline(ROS_BAG, models, out / 'ros', rate=rate, domain_id=lease.domain_id,
-                           figures=True, timeout_s=300.0)
+                           figures=True, timeout_s=300.0, ecn_params={'sensor_qos': 'reliable'})
     finally:
         lease.release()
     bad = {name: code for name, code in run.returncodes.items() if code not in (0, None)}
