@@ -31,18 +31,17 @@ from pathlib import Path
 
 from exo_controller.core.errors import ExoControllerError
 
+from exo_eval import cli_help
+
 #: Largest accepted peak cross-correlation search range, s (a stride is about 1 s).
 MAX_LAG_LIMIT_S = 2.0
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``evaluate`` on the ``exo-eval`` subparsers; sets ``func``."""
-    # the module docstring without its usage block
-    paragraphs = [p for p in __doc__.split('\n\n')
-                  if not p.startswith('    ') and not p.endswith('::')]
     parser = subparsers.add_parser(
         'evaluate', help='batch-evaluate ECN models on trial bags (no ROS)',
-        description='\n\n'.join(paragraphs).replace('``', ''),
+        description=cli_help.description(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--bags', required=True, type=Path,
                         help='a trial bag folder, or a folder searched for bags')
@@ -93,13 +92,10 @@ def parse_max_lag(text: str) -> float:
 
 def no_cycle_notes(records: list[dict]) -> list[str]:
     """One line per trial without a complete gait cycle (its phase profiles stay empty)."""
-    seen = {}
-    for rec in records:
-        if not (rec['n_cycles']['left'] or rec['n_cycles']['right']):
-            seen[(rec['subject'], rec['condition'])] = rec['n_samples']
+    from exo_eval.core.records import trials_without_cycle
     return [f'no complete gait cycle in {s}/{c} ({n} samples, {n / 100:.2f} s): its profile '
             'figures stay empty (cycles run from one maximum hip flexion to the next)'
-            for (s, c), n in sorted(seen.items())]
+            for s, c, n in trials_without_cycle(records)]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -108,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     from exo_eval.core.baselines import BASELINE_NAMES
     from exo_eval.core.errors import ExoEvalError
     from exo_eval.core.document import build_metrics_document
-    from exo_eval.core.evaluate import evaluate_trials, iter_with_progress
+    from exo_eval.core.evaluate import evaluate_trials, evaluation_settings, iter_with_progress
     from exo_eval.core.report import write_outputs
 
     def err(msg: str) -> None:
@@ -136,12 +132,9 @@ def run(args: argparse.Namespace) -> int:
                                  max_lag_s=args.max_lag_s, with_profiles=not args.no_figures,
                                  baselines=BASELINE_NAMES if args.baselines else (),
                                  on_skip=err)
-        settings = {'torque_delays_s': list(args.delays), 'network_delay_s': 0.025,
-                    'max_lag_s': args.max_lag_s, 'sample_rate_hz': 100.0,
-                    'min_coverage': 0.95, 'mismatch': bool(args.mismatch),
-                    'forced_model': args.model}
-        if args.baselines:
-            settings['baselines'] = list(BASELINE_NAMES)
+        settings = evaluation_settings(delays_s=args.delays, max_lag_s=args.max_lag_s,
+                                       mismatch=args.mismatch, forced_model=args.model,
+                                       baselines=BASELINE_NAMES if args.baselines else ())
         if not result.records:
             err(f'error: nothing evaluated ({len(result.skipped)} trial(s) skipped: no '
                 f'matching model under {args.models})')

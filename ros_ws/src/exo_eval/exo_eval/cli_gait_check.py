@@ -17,12 +17,15 @@ import json
 import sys
 from pathlib import Path
 
+from exo_eval import cli_help
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``gait-check`` on the ``exo-eval`` subparsers; sets ``func``."""
     parser = subparsers.add_parser(
         'gait-check', help="compare a simulated walk's mean moments with an adult table",
-        description=__doc__.split('\n\n')[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=cli_help.description(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--walk', required=True, type=Path,
                         help='summary.json of an exo-sim walk (with profiles)')
     parser.add_argument('--table', required=True, type=Path,

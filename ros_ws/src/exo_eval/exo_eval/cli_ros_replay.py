@@ -26,17 +26,17 @@ import sys
 import time
 from pathlib import Path
 
+from exo_eval import cli_help
+
 #: Seconds added to the replay's own duration before a node counts as hung.
 TIMEOUT_MARGIN_S = 120.0
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``ros-replay`` on the ``exo-eval`` subparsers; sets ``func``."""
-    paragraphs = [p for p in __doc__.split('\n\n')
-                  if not p.startswith('    ') and not p.endswith('::')]
     parser = subparsers.add_parser(
         'ros-replay', help='replay a bag through ecn_node on ROS, evaluate (and record) it',
-        description='\n\n'.join(paragraphs).replace('``', ''),
+        description=cli_help.description(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--bag', required=True, type=Path, help='trial bag folder to replay')
     parser.add_argument('--model', required=True,

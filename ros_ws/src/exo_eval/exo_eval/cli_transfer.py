@@ -24,13 +24,14 @@ from pathlib import Path
 
 from exo_controller.core.errors import ExoControllerError
 
+from exo_eval import cli_help
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``transfer`` on the ``exo-eval`` subparsers; sets ``func``."""
     parser = subparsers.add_parser(
         'transfer', help='evaluate a model beside the baselines on real development data',
-        description=__doc__.split('\n\n')[2].replace('``', '').replace(':mod:', '')
-        .replace('`', ''),
+        description=cli_help.description(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--data', required=True, type=Path,
                         help='folder holding winter_adult/ and/or opensim_subject01/')
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from exo_eval.core.dev_data import convert_dev_sets
     from exo_eval.core.errors import ExoEvalError
     from exo_eval.core.document import build_metrics_document
-    from exo_eval.core.evaluate import evaluate_trials, iter_with_progress
+    from exo_eval.core.evaluate import evaluate_trials, evaluation_settings, iter_with_progress
     from exo_eval.core.report import write_outputs
     from exo_eval.core.transfer_report import transfer_markdown
 
@@ -77,9 +78,8 @@ def run(args: argparse.Namespace) -> int:
         if not result.records:
             err('error: nothing evaluated')
             return 1
-        settings = {'torque_delays_s': [0.0], 'network_delay_s': 0.025, 'max_lag_s': 0.2,
-                    'sample_rate_hz': 100.0, 'min_coverage': 0.95, 'mismatch': False,
-                    'forced_model': args.model, 'baselines': list(BASELINE_NAMES)}
+        settings = evaluation_settings(delays_s=[0.0], forced_model=args.model,
+                                       baselines=BASELINE_NAMES)
         document = build_metrics_document(
             result.records, settings=settings, models=result.models,
             inputs={'root': args.data.resolve().name, 'bags': sorted(names),

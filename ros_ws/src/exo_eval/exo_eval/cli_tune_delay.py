@@ -22,6 +22,8 @@ from pathlib import Path
 
 from exo_controller.core.errors import ExoControllerError
 
+from exo_eval import cli_help
+
 #: Longest delay a sweep may hold, s (the paper studies 50-150 ms).
 MAX_SWEEP_S = 0.5
 
@@ -51,7 +53,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``tune-delay`` on the ``exo-eval`` subparsers; sets ``func``."""
     parser = subparsers.add_parser(
         'tune-delay', help='pick the torque delay per condition with the most net power',
-        description=__doc__.split('\n\n')[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=cli_help.description(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--bags', required=True, type=Path, help='a bag or a folder of bags')
     parser.add_argument('--models', required=True, type=Path, help='folder of models/<name>/')
     parser.add_argument('--model', default=None, help='force one model for every trial')
@@ -73,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from exo_eval.core.bags import find_bags, read_trial
     from exo_eval.core.document import build_metrics_document, dumps_document
     from exo_eval.core.errors import ExoEvalError
-    from exo_eval.core.evaluate import evaluate_trials, iter_with_progress
+    from exo_eval.core.evaluate import evaluate_trials, evaluation_settings, iter_with_progress
 
     def err(msg: str) -> None:
         print(f'exo-eval tune-delay: {msg}', file=sys.stderr)
@@ -100,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
         (args.out / 'delay_table.md').write_text(delay_tuning.table_markdown(table))
         (args.out / 'metrics.json').write_text(dumps_document(build_metrics_document(
             result.records, models=result.models,
-            settings={'torque_delays_s': args.sweep, 'tuning': 'net_power'})))
+            settings={**evaluation_settings(delays_s=args.sweep, forced_model=args.model),
+                      'tuning': table['criterion']})))
     except (ExoEvalError, ExoControllerError, ValueError) as exc:
         err(f'error: {exc}')
         return 2

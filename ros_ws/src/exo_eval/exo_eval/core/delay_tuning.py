@@ -55,13 +55,13 @@ def tune(records: list[dict], *, fixed_delay_s: float = 0.0) -> dict:
             subjects[(rec['condition'], rec['model'])].add(rec['subject'])
     conditions = {}
     for (cond, model) in sorted(sums, key=lambda k: (condition_sort_key(k[0]), k[1])):
+        if cond in conditions:      # one model per condition: the first in name order
+            continue
         sweep = {d: float(np.mean(v)) for d, v in sorted(sums[(cond, model)].items())}
         if fixed_delay_s not in sweep:
             raise ValueError(f'{cond}: the fixed delay {fixed_delay_s:g} s is not in the sweep '
                              f'{sorted(sweep)}')
         best = max(sweep, key=lambda d: (round(sweep[d], 9), -d))
-        if cond in conditions:      # one model per condition: the first in name order
-            continue
         conditions[cond] = {
             'model': model, 'output_delay_s': best, 'net_power_w_kg': round(sweep[best], 6),
             'fixed_net_power_w_kg': round(sweep[fixed_delay_s], 6),

@@ -37,6 +37,7 @@ import numpy as np
 
 from exo_eval.core.errors import InputFileError
 from exo_eval.core.normative import periodic_spline, tile_cycle, WALK_RATIO_M_MIN
+from exo_eval.core.ranges import MOMENT_LIMIT_NM_KG
 from exo_eval.core.trial import condition_label, Trial
 
 JOINTS = ('hip', 'knee')
@@ -125,9 +126,11 @@ def read_ensemble_table(path: str | Path, moment_sign: str = 'extensor') -> Ense
                                        'convention?)', column=f'angle_deg_{j}_mean',
                                  expected='-90..150 deg', found=f'{deg.min():g}..{deg.max():g}')
         m = column(f'moment_nm_per_kg_{j}_mean')
-        if np.any(np.abs(m) > 5.0):
-            raise InputFileError(path, 'moment beyond 5 N*m/kg (not per kg, or N*mm?)',
-                                 column=f'moment_nm_per_kg_{j}_mean', expected='|M| <= 5',
+        if np.any(np.abs(m) > MOMENT_LIMIT_NM_KG):
+            raise InputFileError(path, f'moment beyond {MOMENT_LIMIT_NM_KG:g} N*m/kg (not per '
+                                       'kg, or N*mm?)',
+                                 column=f'moment_nm_per_kg_{j}_mean',
+                                 expected=f'|M| <= {MOMENT_LIMIT_NM_KG:g}',
                                  found=f'{np.abs(m).max():g}')
         angle[j] = np.deg2rad(deg)
         moment[j] = factor * m

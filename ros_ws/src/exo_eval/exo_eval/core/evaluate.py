@@ -18,13 +18,15 @@ import numpy as np
 import torch
 
 from exo_controller.core.errors import ModelError
+from exo_controller.core.features import DEFAULT_DELAY_S, SAMPLE_RATE_HZ
 from exo_controller.core.model_io import LoadedModel, load_model, resolve_model_path
 
 from exo_eval.core import metrics
 from exo_eval.core.baselines import BASELINE_NAMES, baseline_summary, predict_baseline_nm
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.inference import delay_samples, delay_torque, predict_torque_nm
-from exo_eval.core.records import evaluate_trial_batch, trial_cycles, trial_profiles
+from exo_eval.core.records import (DEFAULT_MIN_COVERAGE, evaluate_trial_batch, trial_cycles,
+                                   trial_profiles)
 from exo_eval.core.trial import model_for_condition, Trial
 
 DEFAULT_DELAYS_S: tuple[float, ...] = (0.0, 0.05, 0.1, 0.15)
@@ -221,6 +223,23 @@ def _add_prediction(result: EvaluationResult, trial: Trial, torque_nm: np.ndarra
     if with_profiles:
         result.profiles.extend(trial_profiles(trial, tq, model_name=name, delay_s=d,
                                               cycles=cycles) for d, tq in shifted)
+
+
+def evaluation_settings(*, delays_s: Sequence[float],
+                        max_lag_s: float = metrics.DEFAULT_MAX_LAG_S, mismatch: bool = False,
+                        forced_model: str | None = None,
+                        baselines: Sequence[str] = ()) -> dict:
+    """Return the ``settings`` of metrics.json for a batch evaluation.
+
+    The values :func:`evaluate_trials` runs with; ``baselines`` only when some were evaluated.
+    """
+    settings = {'torque_delays_s': list(delays_s), 'network_delay_s': DEFAULT_DELAY_S,
+                'max_lag_s': max_lag_s, 'sample_rate_hz': SAMPLE_RATE_HZ,
+                'min_coverage': DEFAULT_MIN_COVERAGE, 'mismatch': bool(mismatch),
+                'forced_model': forced_model}
+    if baselines:
+        settings['baselines'] = list(baselines)
+    return settings
 
 
 def iter_with_progress(items: Sequence, desc: str, enabled: bool = True) -> Iterator:

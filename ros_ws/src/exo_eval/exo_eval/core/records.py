@@ -204,3 +204,13 @@ def aggregate_profiles(profiles: Iterable[dict]) -> dict[tuple[str, str, float],
                 curves[name][who] = {'mean': mean, 'sd': sd}
         out[key] = {'n_subjects': len(members), 'curves': curves}
     return out
+
+
+def trials_without_cycle(records: Iterable[dict]) -> list[tuple[str, str, int]]:
+    """List ``(subject, condition, n_samples)`` of the trials without a complete gait cycle.
+
+    A trial whose records have no cycle on either leg has empty phase profiles. Sorted.
+    """
+    found = {(r['subject'], r['condition']): r['n_samples'] for r in records
+             if not (r['n_cycles']['left'] or r['n_cycles']['right'])}
+    return [(s, c, n) for (s, c), n in sorted(found.items())]

@@ -23,7 +23,7 @@ from typing import Iterable, TYPE_CHECKING
 from exo_eval.core.conditions import (CONDITION_ORDER, condition_sort_key, ENVIRONMENTS,
                                       XCORR_KEYS)
 from exo_eval.core.document import dumps_document
-from exo_eval.core.records import aggregate_profiles
+from exo_eval.core.records import aggregate_profiles, trials_without_cycle
 from exo_eval.core.table1 import (baseline_entries, column_label, conditions_shown,
                                   ENV_LABELS, environment_means, mismatch_entries, MISSING,
                                   PAPER_TABLE1A, PAPER_TABLE1B, reference_delay, ROW_LABELS,
@@ -217,12 +217,11 @@ def report_markdown(document: dict, figures: list[FigureInfo]) -> str:
     lines.append(f'- {len(trials)} trial evaluation(s) (trial x model x torque delay); '
                  f"{sum(1 for t in trials if t.get('incomplete'))} flagged incomplete "
                  f"(coverage < {settings.get('min_coverage', 0.95)}).")
-    no_cycle = sorted({(t['subject'], t['condition']) for t in trials
-                       if not (t['n_cycles']['left'] or t['n_cycles']['right'])})
+    no_cycle = trials_without_cycle(trials)
     if no_cycle:
         lines.append(f'- {len(no_cycle)} trial(s) without a complete gait cycle (cycles run '
                      'from one maximum hip flexion to the next), so their phase profiles are '
-                     'empty: ' + ', '.join(f'{s}/{c}' for s, c in no_cycle) + '.')
+                     'empty: ' + ', '.join(f'{s}/{c}' for s, c, _ in no_cycle) + '.')
     skipped = document.get('skipped', [])
     if skipped:
         lines.append(f'- {len(skipped)} trial(s) skipped:')
