@@ -12,6 +12,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from helpers.ros_env import DomainLease  # noqa: E402
 
 
+@pytest.fixture(scope='session')
+def untrained_models_dir(tmp_path_factory) -> Path:
+    """A models folder holding one untrained network under the contract name ``ecn_level``."""
+    from exo_controller.core.model_io import save_model
+    from exo_controller.core.network import make_network
+    folder = tmp_path_factory.mktemp('untrained') / 'models'
+    save_model(folder / 'ecn_level', make_network(3), name='ecn_level', terrain='level',
+               training={'command': 'pytest'}, description='test network')
+    return folder
+
+
 @pytest.fixture
 def ros_domain(monkeypatch) -> int:
     """A free ROS_DOMAIN_ID, set (with localhost discovery) in this process's environment.

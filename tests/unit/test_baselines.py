@@ -9,9 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_controller.core.model_io import save_model
-from exo_controller.core.network import make_network
-
 from exo_eval.cli import main
 from exo_eval.core import baselines, report
 from exo_eval.core.bags import write_trial
@@ -21,14 +18,6 @@ from exo_eval.core.evaluate import evaluate_trials
 from exo_eval.core.normative import normative_trial
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope='module')
-def models_dir(tmp_path_factory):
-    folder = tmp_path_factory.mktemp('base') / 'models'
-    save_model(folder / 'ecn_level', make_network(7), name='ecn_level', terrain='level',
-               training={'command': 'pytest'}, description='test network')
-    return folder
 
 
 def test_ridge_is_fitted_on_schwartz_with_a_cross_validated_penalty():
@@ -84,9 +73,9 @@ def test_phase_lookup_reproduces_its_own_curve():
     assert baselines.nearest_class(0.65) == 'VerySlow'
 
 
-def test_baselines_are_records_with_role_baseline_and_rows_in_table1(models_dir):
+def test_baselines_are_records_with_role_baseline_and_rows_in_table1(untrained_models_dir):
     trials = [normative_trial('Free', duration_s=8.0), normative_trial('Fast', duration_s=8.0)]
-    result = evaluate_trials(trials, models_dir=models_dir, delays_s=[0.0, 0.1],
+    result = evaluate_trials(trials, models_dir=untrained_models_dir, delays_s=[0.0, 0.1],
                              with_profiles=False, baselines=baselines.BASELINE_NAMES)
     models = {r['model'] for r in result.records}
     assert models == {'ecn_level', 'baseline_ridge', 'baseline_phase'}
@@ -104,13 +93,13 @@ def test_baselines_are_records_with_role_baseline_and_rows_in_table1(models_dir)
     csv_rows = [line.split(',')[0] for line in report.table1_csv(doc).splitlines()]
     assert csv_rows.count('baseline_ridge') == 4
     with pytest.raises(ExoEvalError, match='unknown baseline'):
-        evaluate_trials(trials, models_dir=models_dir, baselines=('baseline_knn',))
+        evaluate_trials(trials, models_dir=untrained_models_dir, baselines=('baseline_knn',))
 
 
-def test_cli_baselines_flag_and_unchanged_output_without_it(tmp_path, models_dir):
+def test_cli_baselines_flag_and_unchanged_output_without_it(tmp_path, untrained_models_dir):
     bags = tmp_path / 'bags'
     write_trial(normative_trial('Free', duration_s=6.0), bags / 'free')
-    args = ['evaluate', '--bags', str(bags), '--models', str(models_dir), '--quiet',
+    args = ['evaluate', '--bags', str(bags), '--models', str(untrained_models_dir), '--quiet',
             '--no-figures', '--delays', '0']
     assert main(args + ['--out', str(tmp_path / 'a')]) == 0
     assert main(args + ['--out', str(tmp_path / 'b'), '--baselines']) == 0

@@ -8,32 +8,21 @@ import json
 import numpy as np
 import pytest
 
-from exo_controller.core.model_io import save_model
-from exo_controller.core.network import make_network
-
 from exo_eval.cli import main
 from exo_eval.core.bags import write_trial
 from exo_eval.core.evaluate import evaluate_trials
 from exo_eval.core.normative import normative_trial
 
 
-@pytest.fixture(scope='module')
-def models_dir(tmp_path_factory):
-    folder = tmp_path_factory.mktemp('inp') / 'models'
-    save_model(folder / 'ecn_level', make_network(3), name='ecn_level', terrain='level',
-               training={'command': 'pytest'}, description='test network')
-    return folder
-
-
-def test_a_trial_of_rejected_samples_is_incomplete_not_covered(models_dir):
+def test_a_trial_of_rejected_samples_is_incomplete_not_covered(untrained_models_dir):
     good = normative_trial('Free', duration_s=5.0)
     # degrees stored as radians: every sample is outside the controller's plausible range
     bad = dataclasses.replace(good, subject='DEG', angle_rad=np.rad2deg(good.angle_rad))
     half = good.angle_rad.copy()
     half[250:] = np.rad2deg(half[250:])
     part = dataclasses.replace(good, subject='HALF', angle_rad=half)
-    result = evaluate_trials([good, bad, part], models_dir=models_dir, delays_s=[0.0, 0.1],
-                             with_profiles=False)
+    result = evaluate_trials([good, bad, part], models_dir=untrained_models_dir,
+                             delays_s=[0.0, 0.1], with_profiles=False)
     cov = {(r['subject'], r['delay_s']): (r['coverage'], r['incomplete'])
            for r in result.records}
     assert cov[('SCHWARTZ', 0.0)] == (1.0, False)
@@ -41,10 +30,10 @@ def test_a_trial_of_rejected_samples_is_incomplete_not_covered(models_dir):
     assert 0.4 < cov[('HALF', 0.0)][0] < 0.6 and cov[('HALF', 0.0)][1]
 
 
-def test_bad_max_lag_and_unwritable_out_exit_2(tmp_path, models_dir, capsys):
+def test_bad_max_lag_and_unwritable_out_exit_2(tmp_path, untrained_models_dir, capsys):
     bags = tmp_path / 'bags'
     write_trial(normative_trial('Free', duration_s=4.0), bags / 'free')
-    base = ['evaluate', '--bags', str(bags), '--models', str(models_dir), '--quiet',
+    base = ['evaluate', '--bags', str(bags), '--models', str(untrained_models_dir), '--quiet',
             '--no-figures']
     for lag in ('-0.1', 'nan', '1e6'):
         with pytest.raises(SystemExit) as stop:
@@ -58,11 +47,11 @@ def test_bad_max_lag_and_unwritable_out_exit_2(tmp_path, models_dir, capsys):
     assert 'cannot write' in err and 'Traceback' not in err
 
 
-def test_a_trial_without_a_complete_cycle_is_named(tmp_path, models_dir, capsys):
+def test_a_trial_without_a_complete_cycle_is_named(tmp_path, untrained_models_dir, capsys):
     bags = tmp_path / 'bags'
     write_trial(normative_trial('Free', duration_s=0.6), bags / 'short')
     out = tmp_path / 'out'
-    assert main(['evaluate', '--bags', str(bags), '--models', str(models_dir), '--quiet',
+    assert main(['evaluate', '--bags', str(bags), '--models', str(untrained_models_dir), '--quiet',
                  '--delays', '0', '--out', str(out)]) == 0
     assert 'no complete gait cycle in SCHWARTZ/level_1.2' in capsys.readouterr().err
     assert 'without a complete gait cycle' in (out / 'report.md').read_text()
