@@ -23,8 +23,8 @@ def ends_at_shutdown() -> Iterator[None]:
     """Let SIGINT / SIGTERM end the enclosed spin loop; other errors propagate.
 
     A callback that was running when the signal shut the context down can fail on its
-    invalidated handles (or the wait set is invalid); that is the shutdown, not an error (seen
-    once in ~30 runs of tests/integration/test_sim_node.py). While the context is up, errors
+    invalidated handles (or the wait set is invalid); that is the shutdown, not an error (a rare
+    race, between the signal and a callback in flight). While the context is up, errors
     propagate.
     """
     try:
