@@ -332,7 +332,7 @@ class MyoLegModel:
         return len(self.muscle_ids)
 
     def _knee_couplings(self) -> list[tuple[int, int, int, np.ndarray]]:
-        """List (task column, dependent qpos adr, dependent dof adr, polycoef (5,)) per coupling."""
+        """List (task column, dependent qpos adr, dependent dof adr, polycoef (5,)) each."""
         m = self.model
         out = []
         for e in range(m.neq):
