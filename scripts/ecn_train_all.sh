@@ -35,12 +35,12 @@ rm -rf out/ecn_sim out/ecn_eval out/ecn_delay out/ecn_delay_sim
 nice -n 5 python3 scripts/ecn_sim_table.py --policy "$ECN_POLICY" --out out/ecn_sim --write-cards > runs/ecn/sim_table.log 2>&1
 nice -n 5 exo-eval evaluate --bags data/samples --models models --out out/ecn_eval --quiet \
   > runs/ecn/eval.log 2>&1
-nice -n 5 python3 scripts/ecn_delay_input.py --model models/ecn_level \
+nice -n 5 exo-eval delay-input --model models/ecn_level \
   --bag data/samples/SCHWARTZ_level_1.2 --out out/ecn_delay > runs/ecn/delay.log 2>&1
-nice -n 5 python3 scripts/ecn_delay_input.py --model models/ecn_level \
+nice -n 5 exo-eval delay-input --model models/ecn_level \
   --timeseries out/ecn_sim/level/1.2/none/timeseries.csv --out out/ecn_delay_sim \
   --figure docs/figures/ecn_delay_input_sim.png > runs/ecn/delay_sim.log 2>&1
-python3 scripts/ecn_card_metrics.py --eval out/ecn_eval --delay out/ecn_delay/delay_input.json \
+exo-eval card-metrics --eval out/ecn_eval --delay out/ecn_delay/delay_input.json \
   > runs/ecn/cards.log 2>&1
 tail -n 1 runs/ecn/sim_table.log
 echo "ecn_train_all: done (runs/ecn/train_all.log, out/ecn_sim, out/ecn_eval, out/ecn_delay*)"

@@ -99,4 +99,4 @@ def test_shipped_sample_bags_match_the_generator():
         assert np.array_equal(shipped.moment_nm_kg, fresh.moment_nm_kg)
         assert shipped.metadata == fresh.metadata
     assert 'CC-BY-SA' in (SAMPLES / 'LICENCE').read_text()
-    assert 'make_sample_bags.py' in (SAMPLES / 'README.md').read_text()
+    assert 'exo-eval sample-bags' in (SAMPLES / 'README.md').read_text()

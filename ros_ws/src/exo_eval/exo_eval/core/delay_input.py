@@ -1,7 +1,6 @@
-#!/usr/bin/env python3
-"""How an ECN's output shifts with its delay input (0-150 ms) on one trial bag.
+"""How an ECN's output shifts with its delay input (0-150 ms) on one trial.
 
-For each delay input d the model's torque on the bag is inferred (exo_eval's batch inference,
+For each delay input d the model's torque on the trial is inferred (batch inference,
 ``network_delay_s = d``; no torque delay). Per joint (hips and knees, both legs averaged):
 
 - ``lead_ms``: the time shift L that maximizes the Pearson r between out_d(t) and
@@ -12,28 +11,35 @@ For each delay input d the model's torque on the bag is inferred (exo_eval's bat
 - ``rms_nm``, and the mean positive / negative power ``tau * omega / mass`` (W/kg) as in the
   paper's Eq. 3-4, to compare with its torque-delay experiment (Fig. 7).
 
-Writes OUT/delay_input.json and a figure (default docs/figures/ecn_delay_input.png).
-
-    python3 scripts/ecn_delay_input.py --model models/ecn_level \
-        --bag data/samples/SCHWARTZ_level_1.2 --out out/ecn_delay
+The trial is a bag or an ``exo-sim walk`` timeseries.csv (:func:`timeseries_trial`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
+import csv
 from pathlib import Path
-import sys
 
 import numpy as np
 
+from exo_eval.core.errors import InputFileError
+from exo_eval.core.trial import Trial
+
+#: Delay inputs of the study, s.
 DELAYS_S = (0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15)
-MAX_LAG = 40  # samples (400 ms)
+#: Largest lag of the lagged correlations, samples (400 ms at 100 Hz).
+MAX_LAG = 40
 RATE_HZ = 100.0
+#: Body mass of exo_sim's median body, kg: the default for a simulated timeseries.
+SIM_MEDIAN_MASS_KG = 75.35
+
+_JOINTS = ('hip_l', 'hip_r', 'knee_l', 'knee_r')
 
 
 def lagged_r(x: np.ndarray, y: np.ndarray, max_lag: int = MAX_LAG) -> np.ndarray:
-    """Pearson r of x(t) with y(t + L) for L = -max_lag..max_lag (NaN rows ignored)."""
+    """Pearson r of x(t) with y(t + L) for L = -max_lag..max_lag (NaN rows ignored).
+
+    :returns: (2 * max_lag + 1,) correlations; NaN where fewer than 11 pairs or no variance.
+    """
     out = np.full(2 * max_lag + 1, np.nan)
     n = len(x)
     for i, lag in enumerate(range(-max_lag, max_lag + 1)):
@@ -46,7 +52,7 @@ def lagged_r(x: np.ndarray, y: np.ndarray, max_lag: int = MAX_LAG) -> np.ndarray
 
 
 def peak_lag_ms(r: np.ndarray) -> float:
-    """Lag of the maximum of ``lagged_r`` output in ms, refined by a parabola."""
+    """Lag of the maximum of :func:`lagged_r` output in ms, refined by a parabola."""
     i = int(np.nanargmax(r))
     frac = 0.0
     if 0 < i < len(r) - 1 and np.all(np.isfinite(r[i - 1:i + 2])):
@@ -55,46 +61,46 @@ def peak_lag_ms(r: np.ndarray) -> float:
     return float((i - MAX_LAG + frac) * 1000.0 / RATE_HZ)
 
 
-def read_timeseries_trial(path: str, mass_kg: float):
-    """An exo_eval Trial from an exo-sim walk timeseries.csv (moment = bio / mass)."""
-    import csv
-    from exo_eval.core.trial import Trial
-    with open(path) as f:
-        rows = list(csv.reader(f))
-    col = {n: i for i, n in enumerate(rows[0])}
+def timeseries_trial(path: str | Path, mass_kg: float = SIM_MEDIAN_MASS_KG) -> Trial:
+    """Return a Trial from an ``exo-sim walk`` timeseries.csv (moment = bio / mass, N*m/kg).
+
+    :raises InputFileError: the file is missing, or lacks a column of a joint.
+    """
+    try:
+        with open(path) as f:
+            rows = list(csv.reader(f))
+    except OSError as exc:
+        raise InputFileError(str(path), f'cannot read the timeseries: {exc}') from exc
+    col = {n: i for i, n in enumerate(rows[0])} if rows else {}
+    need = ['time_s'] + [f'{n}_{s}' for s in ('angle_rad', 'velocity_rad_s', 'bio_nm')
+                         for n in _JOINTS]
+    missing = [c for c in need if c not in col]
+    if missing:
+        raise InputFileError(str(path), f'expected exo-sim walk timeseries columns, missing '
+                             f'{missing}')
     data = np.array(rows[1:], dtype=float)
-    names = ('hip_l', 'hip_r', 'knee_l', 'knee_r')
-    pick = lambda suffix: data[:, [col[f'{n}_{suffix}'] for n in names]]  # noqa: E731
+
+    def pick(suffix: str) -> np.ndarray:
+        return data[:, [col[f'{n}_{suffix}'] for n in _JOINTS]]
+
     moment = pick('bio_nm') / mass_kg
     return Trial(subject='SIM', condition='level_1.2', speed_mps=None, slope_deg=0.0,
                  mass_kg=mass_kg, time_s=data[:, col['time_s']], angle_rad=pick('angle_rad'),
                  velocity_rad_s=pick('velocity_rad_s'), moment_nm_kg=moment,
-                 valid=np.isfinite(moment), metadata={'source': path})
+                 valid=np.isfinite(moment), metadata={'source': str(path)})
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument('--model', default='models/ecn_level')
-    p.add_argument('--bag', default='data/samples/SCHWARTZ_level_1.2')
-    p.add_argument('--out', default='out/ecn_delay')
-    p.add_argument('--timeseries', default=None,
-                   help='use an exo-sim walk timeseries.csv (no-ECN run: bio = total moment) '
-                   'instead of --bag; --mass gives the body mass')
-    p.add_argument('--mass', type=float, default=75.35)
-    p.add_argument('--figure', default='docs/figures/ecn_delay_input.png')
-    args = p.parse_args()
-    from exo_controller.core.model_io import load_model
-    from exo_eval.core.bags import read_trial
+def infer_delays(model, trial: Trial) -> dict[float, np.ndarray]:
+    """Return the model's (N, 4) torque in N*m on ``trial`` for every delay input of DELAYS_S."""
     from exo_eval.core.inference import predict_torque_nm
-    model = load_model(args.model)
-    trial = read_timeseries_trial(args.timeseries, args.mass) if args.timeseries \
-        else read_trial(args.bag)
-    if args.timeseries:
-        args.bag = args.timeseries
+    return {d: predict_torque_nm(model, trial, delay_s=d) for d in DELAYS_S}
+
+
+def delay_rows(trial: Trial, outs: dict[float, np.ndarray]) -> list[dict]:
+    """One row per delay input: lead, zero-lag r with the ground truth, RMS, powers per joint."""
     gt = trial.moment_nm_kg
-    outs = {d: predict_torque_nm(model, trial, delay_s=d) for d in DELAYS_S}
     rows = []
-    for d in DELAYS_S:
+    for d in outs:
         row = {'delay_input_s': d}
         for joint, cols in (('hip', (0, 1)), ('knee', (2, 3))):
             lead = [peak_lag_ms(lagged_r(outs[d][:, c], outs[0.0][:, c])) for c in cols]
@@ -112,10 +118,12 @@ def main() -> int:
                           'mnp_w_kg': round(float(np.sum(np.where(ok & (power < 0), power, 0))
                                                   / ok.sum()), 4)}
         rows.append(row)
-        print(f"delay input {d * 1000:5.1f} ms: hip lead {row['hip']['lead_ms']:6.1f} ms, "
-              f"r(GT) {row['hip']['r_gt_zero_lag']:.3f}; knee lead {row['knee']['lead_ms']:6.1f}"
-              f" ms, r(GT) {row['knee']['r_gt_zero_lag']:.3f}", flush=True)
-    gt_power = gt * trial.velocity_rad_s
+    return rows
+
+
+def delay_document(model_path: str, source: str, trial: Trial, rows: list[dict]) -> dict:
+    """Return the delay_input.json document: rows, the right leg's GT power, the hip lead slope."""
+    gt_power = trial.moment_nm_kg * trial.velocity_rad_s
     ok = np.isfinite(gt_power)
     gt_stats = {}
     for j, c in (('hip', 1), ('knee', 3)):
@@ -125,23 +133,15 @@ def main() -> int:
                                                / n_ok), 4),
                        'mnp_w_kg': round(float(np.sum(np.where(ok[:, c] & (pw < 0), pw, 0))
                                                / n_ok), 4)}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     slope = np.polyfit([r['delay_input_s'] * 1000 for r in rows],
                        [r['hip']['lead_ms'] for r in rows], 1)[0]
-    doc = {'model': str(args.model), 'bag': str(args.bag), 'rows': rows,
-           'gt_power_right_leg': gt_stats, 'hip_lead_per_delay_ms_per_ms': round(float(slope), 3)}
-    (out / 'delay_input.json').write_text(json.dumps(doc, indent=2) + '\n')
-    figure(args.figure, trial, outs, rows)
-    print(f'delay input 0 -> 150 ms: hip output lead {rows[0]["hip"]["lead_ms"]:.0f} -> '
-          f'{rows[-1]["hip"]["lead_ms"]:.0f} ms (slope {slope:.2f}), knee '
-          f'{rows[0]["knee"]["lead_ms"]:.0f} -> {rows[-1]["knee"]["lead_ms"]:.0f} ms -> '
-          f'{out / "delay_input.json"}, {args.figure}')
-    return 0
+    return {'model': str(model_path), 'bag': str(source), 'rows': rows,
+            'gt_power_right_leg': gt_stats, 'hip_lead_per_delay_ms_per_ms': round(float(slope), 3)}
 
 
-def figure(path: str, trial, outs: dict, rows: list[dict]) -> None:
-    """Right hip/knee torque over two strides per delay input, and lead vs delay input."""
+def draw_delay_figure(path: str | Path, trial: Trial, outs: dict[float, np.ndarray],
+                      rows: list[dict]) -> None:
+    """Right hip/knee torque over 5-7.5 s per delay input, and the lead vs the delay input."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -173,7 +173,3 @@ def figure(path: str, trial, outs: dict, rows: list[dict]) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

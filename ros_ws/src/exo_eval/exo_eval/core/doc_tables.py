@@ -1,28 +1,24 @@
-#!/usr/bin/env python3
-"""Markdown training-log tables of docs/ecn_training.md from the model cards and run logs.
+"""Markdown tables of docs/ecn_training.md from the ECN model cards and the study outputs.
 
-Reads ``models/ecn_<terrain>/model_card.json`` (training block: iteration log, final loss,
-wall time) and prints (1) the per-terrain summary table, (2) the per-iteration table of one
-terrain (default level) and (3) the per-terrain seed-ensemble / distillation table; with
-``--delay-json`` (repeatable, ``scripts/ecn_delay_input.py`` output) one delay-input table per
-file, and with ``--metrics`` (``exo-eval evaluate``'s
-metrics.json) the torque-delay table of one condition. Usage: ``python3
-scripts/ecn_doc_tables.py [--models models] [--terrain level] [--delay-json
-out/ecn_delay_sim/delay_input.json --delay-json out/ecn_delay/delay_input.json] [--metrics
-out/ecn_eval/metrics.json --condition level_1.2]``.
+From ``models/ecn_<terrain>/model_card.json`` (training block: iteration log, final loss, wall
+time): the per-terrain summary, the per-iteration table of one terrain and the per-terrain seed
+ensemble / distillation table; from a delay_input.json (:mod:`exo_eval.core.delay_input`) the
+delay-input table, and from an ``exo-eval evaluate`` metrics.json the torque-delay table of one
+condition.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
-import sys
+
+from exo_eval.core.errors import InputFileError
 
 TERRAINS = ('level', 'incline_5', 'incline_10', 'decline_5', 'decline_10')
 
 
 def _fmt_list(values, fmt: str = '{}') -> str:
+    """Join ``values`` formatted with ``fmt`` by commas."""
     return ', '.join(fmt.format(v) for v in values)
 
 
@@ -100,12 +96,13 @@ def torque_delay_table(metrics: dict, condition: str) -> str:
     trials = sorted((t for t in metrics['trials'] if t['condition'] == condition),
                     key=lambda t: t['delay_s'])
     if not trials:
-        raise SystemExit(f'ecn_doc_tables: no trial of condition {condition!r} in metrics')
+        raise InputFileError('metrics.json', f'no trial of condition {condition!r}')
     lines = ['| torque delay (ms) | hip torque r | knee torque r | hip power r | knee power r | '
              'hip MP / MPP / MNP (W/kg) | knee MP / MPP / MNP (W/kg) |',
              '|---|---|---|---|---|---|---|']
 
     def power(p: dict) -> str:
+        """MP / MPP / MNP of one power block, W/kg."""
         return f'{p["MP"]:.3f} / {p["MPP"]:.3f} / {p["MNP"]:.3f}'
     for t in trials:
         x = t['xcorr']
@@ -118,36 +115,15 @@ def torque_delay_table(metrics: dict, condition: str) -> str:
     return '\n'.join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--models', default=str(Path(__file__).resolve().parents[1] / 'models'))
-    parser.add_argument('--terrain', default='level', choices=TERRAINS)
-    parser.add_argument('--delay-json', action='append', default=[],
-                        help='delay_input.json of scripts/ecn_delay_input.py (repeatable)')
-    parser.add_argument('--metrics', default=None, help='metrics.json of exo-eval evaluate')
-    parser.add_argument('--condition', default='level_1.2',
-                        help='condition of the torque-delay table')
-    args = parser.parse_args(argv)
+def read_cards(models_dir: str | Path) -> dict[str, dict]:
+    """Return the model card of every terrain in TERRAINS order, read from ``models_dir``.
+
+    :raises InputFileError: a card is missing.
+    """
     cards = {}
     for terrain in TERRAINS:
-        path = Path(args.models) / f'ecn_{terrain}' / 'model_card.json'
+        path = Path(models_dir) / f'ecn_{terrain}' / 'model_card.json'
         if not path.is_file():
-            print(f'ecn_doc_tables: {path} not found', file=sys.stderr)
-            return 2
+            raise InputFileError(path, 'model card not found')
         cards[terrain] = json.loads(path.read_text())
-    print(summary_table(cards))
-    print()
-    print(iteration_table(cards[args.terrain]))
-    print()
-    print(distillation_table(cards))
-    for path in args.delay_json:
-        print(f'\n{path}:\n')
-        print(delay_input_table(json.loads(Path(path).read_text())))
-    if args.metrics:
-        print(f'\n{args.metrics} ({args.condition}):\n')
-        print(torque_delay_table(json.loads(Path(args.metrics).read_text()), args.condition))
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    return cards

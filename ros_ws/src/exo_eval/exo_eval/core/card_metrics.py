@@ -1,0 +1,59 @@
+"""Store evaluation results in the ECN model cards.
+
+``metrics.reference_gait``: the rows of an ``exo-eval evaluate`` on the Schwartz sample bags (the
+reference-gait check, in distribution; every torque delay: zero-lag and peak cross-correlation,
+mean powers); ``metrics.transfer``: the zero-delay trials of an ``exo-eval transfer`` (real adult
+development data, with the baselines); ``metrics.delay_input``: a delay-input study
+(:mod:`exo_eval.core.delay_input`) of the model. The card is rewritten with its weights unchanged.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: Commands recorded in the cards beside the results they produced.
+EVALUATE_COMMAND = 'exo-eval evaluate --bags data/samples --models models --out out/ecn_eval'
+TRANSFER_COMMAND = 'exo-eval transfer --data ../shared/data --models models --out out/transfer'
+DELAY_INPUT_COMMAND = 'exo-eval delay-input'
+
+_ROW_KEYS = ('condition', 'model_role', 'delay_s', 'subjects', 'xcorr', 'xcorr_peak', 'power')
+
+
+def card_metrics(card_metrics_in: dict, name: str, evaluation: dict, transfer: dict | None,
+                 delay: dict | None, command: str = EVALUATE_COMMAND) -> dict:
+    """Return the card's ``metrics`` with the results of model ``name`` stored.
+
+    :param card_metrics_in: the card's current ``metrics`` (not modified).
+    :param evaluation: metrics.json of ``exo-eval evaluate``; its ``table`` rows of ``name``.
+    :param transfer: metrics.json of ``exo-eval transfer``, or None.
+    :param delay: delay_input.json, stored when its model folder is named ``name``; or None.
+    """
+    metrics = dict(card_metrics_in)
+    metrics.pop('real_data', None)
+    metrics['reference_gait'] = {
+        'command': command, 'settings': evaluation['settings'],
+        'rows': [{k: r[k] for k in _ROW_KEYS} for r in evaluation['table'] if r['model'] == name]}
+    if transfer is not None and any(t['model'] == name for t in transfer['trials']):
+        metrics['transfer'] = {
+            'command': TRANSFER_COMMAND,
+            'trials': [{k: t[k] for k in ('subject', 'condition', 'model', 'xcorr')}
+                       for t in transfer['trials'] if t['delay_s'] == 0]}
+    if delay is not None and Path(delay['model']).name == name:
+        metrics['delay_input'] = {
+            'command': f"{DELAY_INPUT_COMMAND} --model {delay['model']} --bag {delay['bag']}",
+            **delay}
+    return metrics
+
+
+def rewrite_card_metrics(folder: str | Path, metrics: dict) -> Path:
+    """Save the model in ``folder`` again with ``metrics`` as its card's metrics block.
+
+    :raises ModelError: the folder is not a valid model (exo_controller.core.model_io).
+    """
+    from exo_controller.core.model_io import load_model, save_model
+    m = load_model(folder)
+    return save_model(folder, m.network, name=m.card['name'], terrain=m.card['terrain'],
+                      training=m.card['training'], metrics=metrics,
+                      max_torque_nm=m.card['max_torque_nm'],
+                      default_delay_s=m.card['default_delay_s'],
+                      description=m.card.get('description', ''))
