@@ -2,14 +2,18 @@
 
 ::
 
-    exo-eval evaluate --bags DIR|BAG --models DIR [--model NAME] [--delays 0,0.05,0.1,0.15]
-                      [--mismatch] [--baselines] [--max-lag-s 0.2] [--no-figures] [--quiet]
-                      --out DIR
+    exo-eval evaluate --bags DIR|BAG --models DIR [--model NAME|auto]
+                      [--delays 0,0.05,0.1,0.15] [--mismatch] [--baselines] [--max-lag-s 0.2]
+                      [--switch-blend-s 0.1] [--no-figures] [--quiet] --out DIR
 
 Each trial gets the model of its condition (``ecn_level`` for level speeds, ``ecn_incline_5``
 ... for ramps); ``--model`` forces one model for all; ``--mismatch`` also runs ``ecn_level`` on
-ramp trials. A trial whose condition model is missing from ``--models`` is skipped with a
-message (and listed in metrics.json); if nothing could be evaluated the command fails.
+ramp trials. ``--model auto`` keeps each trial's own model and adds automatic terrain selection
+beside it (records with ``model`` ``auto``): ``--models``/terrain_selector picks among the five
+ECNs stride by stride, as ecn_node does with ``model:=auto``, switching with a
+``--switch-blend-s`` crossfade. A trial whose condition model is missing from ``--models`` is
+skipped with a message (and listed in metrics.json); if nothing could be evaluated the command
+fails.
 ``--delays`` are torque delays applied to the inferred torque (s), not the network's delay
 input (kept at 0.025 s). ``--baselines`` adds, beside the models, the simplest predictors a
 user would try (``baseline_ridge``: ridge regression of the 32 kinematic features;
@@ -48,7 +52,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument('--models', required=True, type=Path,
                         help='folder of models/<name>/ (model_card.json + weights)')
     parser.add_argument('--model', default=None,
-                        help='force this model (name under --models, or a folder) for all')
+                        help='force this model (name under --models, or a folder) for all; '
+                             "'auto' adds automatic terrain selection beside each trial's "
+                             'own model')
+    parser.add_argument('--switch-blend-s', type=parse_blend, default=0.1,
+                        help='crossfade time of a model switch under --model auto, s '
+                             '(default 0.1; 0 = instant)')
     parser.add_argument('--delays', default='0,0.05,0.1,0.15', type=parse_delays,
                         help='comma-separated torque delays in s imposed on the inferred '
                              'torque (default: 0,0.05,0.1,0.15)')
@@ -76,6 +85,17 @@ def parse_delays(text: str) -> list[float]:
     if not values or any(not (0.0 <= v <= 1.0) for v in values):
         raise argparse.ArgumentTypeError(f'delays must be 0..1 s, found {text!r}')
     return values
+
+
+def parse_blend(text: str) -> float:
+    """Parse the switch crossfade time: a finite number of seconds in 0..1 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected seconds like 0.1, found {text!r}') from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f'switch blend must be 0..1 s, found {text!r}')
+    return value
 
 
 def parse_max_lag(text: str) -> float:
@@ -131,10 +151,11 @@ def run(args: argparse.Namespace) -> int:
                                  delays_s=args.delays, mismatch=args.mismatch,
                                  max_lag_s=args.max_lag_s, with_profiles=not args.no_figures,
                                  baselines=BASELINE_NAMES if args.baselines else (),
-                                 on_skip=err)
+                                 on_skip=err, switch_blend_s=args.switch_blend_s)
         settings = evaluation_settings(delays_s=args.delays, max_lag_s=args.max_lag_s,
                                        mismatch=args.mismatch, forced_model=args.model,
-                                       baselines=BASELINE_NAMES if args.baselines else ())
+                                       baselines=BASELINE_NAMES if args.baselines else (),
+                                       switch_blend_s=args.switch_blend_s)
         if not result.records:
             err(f'error: nothing evaluated ({len(result.skipped)} trial(s) skipped: no '
                 f'matching model under {args.models})')

@@ -293,6 +293,10 @@ class TerrainSelector:
         self.switches = 0
         self.last_probabilities: np.ndarray | None = None
 
+    def interrupt(self) -> None:
+        """Drop the stride in progress (history broken: input gap, fault); keep the model."""
+        self._acc.restart()
+
     @property
     def current(self) -> str:
         """Model name the selector returns now."""

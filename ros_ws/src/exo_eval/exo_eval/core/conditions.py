@@ -4,7 +4,8 @@ Conditions are the contract labels of :func:`exo_eval.core.trial.condition_label
 (``level_1.2``, ``incline_5``, ...), ordered as the paper's Table 1. ``model_role`` of a trial
 record: ``matched`` (the model of :func:`~exo_eval.core.trial.model_for_condition`),
 ``mismatch`` (``ecn_level`` on a ramp, paper Fig. 5), ``baseline`` (a ``baseline_*`` predictor
-of :mod:`exo_eval.core.baselines`) or ``forced`` (any other model).
+of :mod:`exo_eval.core.baselines`), ``auto`` (automatic terrain selection,
+:mod:`exo_eval.core.auto_select`) or ``forced`` (any other model).
 """
 
 from __future__ import annotations
@@ -22,12 +23,16 @@ CONDITION_ORDER: tuple[str, ...] = ('level_0.6', 'level_1.2', 'level_1.8', 'leve
 ENVIRONMENTS: tuple[str, ...] = ('level', 'incline', 'decline')
 #: Model names of baseline predictors start with this (contract).
 BASELINE_PREFIX = 'baseline_'
+#: Model name (and role) of automatic terrain selection, ``--model auto`` (contract).
+AUTO_MODEL = 'auto'
 
 
 def model_role(condition: str, model_name: str) -> str:
-    """Return ``matched``, ``mismatch``, ``baseline`` or ``forced`` (module docstring)."""
+    """Return ``matched``, ``mismatch``, ``baseline``, ``auto`` or ``forced`` (module doc)."""
     if model_name.startswith(BASELINE_PREFIX):
         return 'baseline'
+    if model_name == AUTO_MODEL:
+        return AUTO_MODEL
     if model_name == model_for_condition(condition):
         return 'matched'
     if model_name == 'ecn_level' and not condition.startswith('level'):

@@ -20,9 +20,12 @@ import torch
 from exo_controller.core.errors import ModelError
 from exo_controller.core.features import DEFAULT_DELAY_S, SAMPLE_RATE_HZ
 from exo_controller.core.model_io import LoadedModel, load_model, resolve_model_path
+from exo_controller.core.terrain_selector import SELECTOR_NAME, TerrainSelector
 
 from exo_eval.core import metrics
+from exo_eval.core.auto_select import DEFAULT_SWITCH_BLEND_S, predict_auto_nm_arrays
 from exo_eval.core.baselines import BASELINE_NAMES, baseline_summary, predict_baseline_nm
+from exo_eval.core.conditions import AUTO_MODEL
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.inference import delay_samples, delay_torque, predict_torque_nm
 from exo_eval.core.records import (DEFAULT_MIN_COVERAGE, evaluate_trial_batch, trial_cycles,
@@ -120,7 +123,8 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
                     max_lag_s: float = metrics.DEFAULT_MAX_LAG_S,
                     with_profiles: bool = True,
                     baselines: Sequence[str] = (),
-                    on_skip: Callable[[str], None] | None = None) -> EvaluationResult:
+                    on_skip: Callable[[str], None] | None = None,
+                    switch_blend_s: float = DEFAULT_SWITCH_BLEND_S) -> EvaluationResult:
     """Batch-evaluate trials offline (no ROS).
 
     Inference runs once per trial x model, then the metrics per torque delay.
@@ -137,6 +141,12 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
 
     Torque delays (``delays_s``) shift the inferred torque (:func:`~exo_eval.core.inference.
     delay_torque`); the network's delay input stays at 0.025 s.
+
+    ``model='auto'`` (:data:`~exo_eval.core.conditions.AUTO_MODEL`) keeps each trial's own
+    model and adds automatic terrain selection beside it: ``models_dir/terrain_selector`` picks
+    among the five ECNs sample by sample, switching with a ``switch_blend_s`` crossfade
+    (:mod:`exo_eval.core.auto_select`, the node's code); its records have ``model`` and
+    ``model_role`` ``auto`` and a ``selection`` block (switches, strides, share per model).
 
     ``baselines`` (names of :data:`exo_eval.core.baselines.BASELINE_NAMES`) are evaluated on
     every trial that any model was evaluated on, with the same delays; their records have
@@ -157,7 +167,10 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
         delay_samples(d)
     library = ModelLibrary(models_dir)
     forced_name = None
-    if model is not None:
+    selector = None
+    if model == AUTO_MODEL:
+        selector = load_auto_selector(library)
+    elif model is not None:
         forced_name = library.forced(model).path.name
     result = EvaluationResult()
     # small (N, 64) matrices: one thread is fastest and does not fight other processes
@@ -166,7 +179,8 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     try:
         _evaluate_loop(trials, library, result, forced_name=forced_name, mismatch=mismatch,
                        delays=delays, max_lag_s=max_lag_s, with_profiles=with_profiles,
-                       baselines=tuple(baselines), on_skip=on_skip)
+                       baselines=tuple(baselines), on_skip=on_skip,
+                       selector=selector, switch_blend_s=switch_blend_s)
     finally:
         torch.set_num_threads(threads)
     return result
@@ -175,7 +189,9 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
 def _evaluate_loop(trials: Iterable[Trial], library: ModelLibrary, result: EvaluationResult, *,
                    forced_name: str | None, mismatch: bool, delays: list[float],
                    max_lag_s: float, with_profiles: bool, baselines: tuple[str, ...],
-                   on_skip: Callable[[str], None] | None) -> None:
+                   on_skip: Callable[[str], None] | None,
+                   selector: TerrainSelector | None = None,
+                   switch_blend_s: float = DEFAULT_SWITCH_BLEND_S) -> None:
     for trial in trials:
         cycles = None
         evaluated = False
@@ -198,6 +214,16 @@ def _evaluate_loop(trials: Iterable[Trial], library: ModelLibrary, result: Evalu
             evaluated = True
         if not evaluated:
             continue
+        if selector is not None:
+            t0 = time.perf_counter()
+            models = {n: library.get(n) for n in selector.model_names}
+            pred = predict_auto_nm_arrays(selector, models, trial.angle_rad,
+                                          trial.velocity_rad_s, switch_blend_s=switch_blend_s)
+            result.models.setdefault(AUTO_MODEL, selector_summary(selector, switch_blend_s))
+            for rec in _add_prediction(result, trial, pred.torque_nm, AUTO_MODEL, delays=delays,
+                                       max_lag_s=max_lag_s, cycles=cycles,
+                                       with_profiles=with_profiles, started=t0):
+                rec['selection'] = pred.summary()
         for name in baselines:
             result.models.setdefault(name, baseline_summary(name))
             t0 = time.perf_counter()
@@ -209,10 +235,11 @@ def _evaluate_loop(trials: Iterable[Trial], library: ModelLibrary, result: Evalu
 def _add_prediction(result: EvaluationResult, trial: Trial, torque_nm: np.ndarray, name: str, *,
                     delays: list[float], max_lag_s: float,
                     cycles: tuple[np.ndarray, np.ndarray], with_profiles: bool,
-                    started: float) -> None:
+                    started: float) -> list[dict]:
     """Evaluate one (N, 4) N*m prediction of a trial at every delay into ``result``.
 
     :param started: ``time.perf_counter()`` when its inference began (for ``compute_s``).
+    :returns: the records added (one per delay).
     """
     shifted = [(d, torque_nm if d == 0 else delay_torque(torque_nm, d)) for d in delays]
     recs = evaluate_trial_batch(trial, [tq for _, tq in shifted], model_name=name,
@@ -223,15 +250,44 @@ def _add_prediction(result: EvaluationResult, trial: Trial, torque_nm: np.ndarra
     if with_profiles:
         result.profiles.extend(trial_profiles(trial, tq, model_name=name, delay_s=d,
                                               cycles=cycles) for d, tq in shifted)
+    return recs
+
+
+def load_auto_selector(library: ModelLibrary) -> TerrainSelector:
+    """Load ``<models>/terrain_selector`` and check that every model it picks is there.
+
+    :raises exo_controller.core.errors.ModelError: the selector folder or one of its models
+        is missing or invalid.
+    """
+    selector = TerrainSelector.from_folder(library.models_dir / SELECTOR_NAME)
+    missing = [n for n in selector.model_names if library.get(n) is None]
+    if missing:
+        raise ModelError(library.models_dir, 'automatic selection needs every model the '
+                         'selector picks', field='model_names', expected=list(
+                             selector.model_names), found=f'missing {", ".join(missing)}')
+    return selector
+
+
+def selector_summary(selector: TerrainSelector, switch_blend_s: float) -> dict:
+    """Return the selector-card fields the report shows (``models['auto']``)."""
+    card = selector.card
+    return {'card_name': card.get('name', SELECTOR_NAME), 'terrain': 'auto',
+            'description': card.get('description', ''), 'model_names': list(
+                selector.model_names), 'hysteresis_strides': selector.config.hysteresis_strides,
+            'vote_probability': selector.config.vote_probability,
+            'switch_blend_s': switch_blend_s,
+            'training_command': (card.get('training') or {}).get('command')}
 
 
 def evaluation_settings(*, delays_s: Sequence[float],
                         max_lag_s: float = metrics.DEFAULT_MAX_LAG_S, mismatch: bool = False,
                         forced_model: str | None = None,
-                        baselines: Sequence[str] = ()) -> dict:
+                        baselines: Sequence[str] = (),
+                        switch_blend_s: float = DEFAULT_SWITCH_BLEND_S) -> dict:
     """Return the ``settings`` of metrics.json for a batch evaluation.
 
-    The values :func:`evaluate_trials` runs with; ``baselines`` only when some were evaluated.
+    The values :func:`evaluate_trials` runs with; ``baselines`` only when some were evaluated,
+    ``switch_blend_s`` only with automatic selection (``forced_model`` ``auto``).
     """
     settings = {'torque_delays_s': list(delays_s), 'network_delay_s': DEFAULT_DELAY_S,
                 'max_lag_s': max_lag_s, 'sample_rate_hz': SAMPLE_RATE_HZ,
@@ -239,6 +295,8 @@ def evaluation_settings(*, delays_s: Sequence[float],
                 'forced_model': forced_model}
     if baselines:
         settings['baselines'] = list(baselines)
+    if forced_model == AUTO_MODEL:
+        settings['switch_blend_s'] = switch_blend_s
     return settings
 
 

@@ -24,7 +24,7 @@ from exo_eval.core.conditions import (CONDITION_ORDER, condition_sort_key, ENVIR
                                       XCORR_KEYS)
 from exo_eval.core.document import dumps_document
 from exo_eval.core.records import aggregate_profiles, trials_without_cycle
-from exo_eval.core.table1 import (baseline_entries, column_label, conditions_shown,
+from exo_eval.core.table1 import (auto_entries, baseline_entries, column_label, conditions_shown,
                                   ENV_LABELS, environment_means, mismatch_entries, MISSING,
                                   PAPER_TABLE1A, PAPER_TABLE1B, reference_delay, ROW_LABELS,
                                   table1_entries)
@@ -102,6 +102,23 @@ def table1_markdown(document: dict) -> str:
                                [[ROW_LABELS[k]] + [_fmt(mism[c]['xcorr'].get(k), 2)
                                                    if c in mism else MISSING for c in ramp]
                                 for k in XCORR_KEYS]))
+    auto = auto_entries(document)
+    if auto:
+        parts.append('\n## Automatic terrain selection (`--model auto`) beside the own model '
+                     'and the level model\n')
+        parts.append('`auto`: the terrain selector picks the ECN stride by stride and the '
+                     'switch crossfades, as ecn_node with `model:=auto`; own model: the '
+                     "condition's ECN throughout (the oracle); level: `ecn_level` throughout.\n")
+        cols = sorted(auto, key=condition_sort_key)
+        level = {c: chosen[c] for c in cols if c in chosen and chosen[c]['model'] == 'ecn_level'}
+        level.update({c: e for c, e in mism.items() if c in auto})
+        rows = []
+        for k in XCORR_KEYS:
+            for label, entries in (('own model', chosen), ('auto', auto), ('level', level)):
+                rows.append([f'{ROW_LABELS[k]}, {label}']
+                            + [_fmt(entries[c]['xcorr'].get(k), 2) if c in entries
+                               else MISSING for c in cols])
+        parts.append(_md_table([''] + [column_label(c) for c in cols], rows))
     return '\n'.join(parts)
 
 
@@ -110,7 +127,7 @@ def table1_csv(document: dict) -> str:
 
     One header; part ``a`` rows fill the condition columns, part ``b`` rows the environment
     columns (6 decimals, ``-`` = not evaluated, empty = not applicable); rows whose part is a
-    baseline's name (``baseline_ridge``, ...) give that baseline's values in both.
+    baseline's name (``baseline_ridge``, ...) or ``auto`` give those values in both.
     """
     chosen = table1_entries(document)
     conds = conditions_shown(document, chosen)
@@ -126,7 +143,11 @@ def table1_csv(document: dict) -> str:
     for key in XCORR_KEYS:
         writer.writerow(['b', ROW_LABELS[key]] + [''] * len(conds)
                         + [_fmt(env[e][key], 6) for e in ENVIRONMENTS])
-    for model, entries in baseline_entries(document).items():
+    extra = list(baseline_entries(document).items())
+    auto = auto_entries(document)
+    if auto:
+        extra.append(('auto', auto))
+    for model, entries in extra:
         means = environment_means(entries)
         for key in XCORR_KEYS:
             writer.writerow([model, ROW_LABELS[key]]

@@ -4,8 +4,9 @@ Table 1 follows the paper's layout: (a) rows Hip torque / Knee torque / Hip powe
 columns 0.6 1.2 1.8 2.0 2.5 m/s, +5 +10 -5 -10 deg, zero-lag cross-correlation (mean over
 subjects, both legs pooled); (b) the mean of the condition means per environment (over the
 conditions evaluated in it). Each condition uses its own model (``model_role`` ``matched``) at
-torque delay 0 when present, else the forced model; baselines (role ``baseline``) and the
-mismatch model are picked separately. Pure functions of the metrics document.
+torque delay 0 when present, else the forced model; baselines (role ``baseline``), the
+mismatch model and automatic selection (role ``auto``) are picked separately. Pure functions
+of the metrics document.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def table1_entries(document: dict) -> dict[str, dict]:
     rank = {'matched': 0, 'forced': 1, 'mismatch': 2}
     chosen: dict[str, dict] = {}
     for entry in table:
-        if entry['delay_s'] != delay or entry['model_role'] == 'baseline':
+        if entry['delay_s'] != delay or entry['model_role'] in ('baseline', 'auto'):
             continue
         cond = entry['condition']
         best = chosen.get(cond)
@@ -80,6 +81,14 @@ def mismatch_entries(document: dict) -> dict[str, dict]:
     delay = reference_delay(table)
     return {e['condition']: e for e in table
             if e['model_role'] == 'mismatch' and e['delay_s'] == delay}
+
+
+def auto_entries(document: dict) -> dict[str, dict]:
+    """Entries of automatic terrain selection (``model_role`` ``auto``) at the baseline delay."""
+    table = document.get('table', [])
+    delay = reference_delay([e for e in table if e['model_role'] != 'baseline'] or table)
+    return {e['condition']: e for e in table
+            if e['model_role'] == 'auto' and e['delay_s'] == delay}
 
 
 def environment_means(chosen: dict[str, dict]) -> dict[str, dict[str, float | None]]:
