@@ -1,6 +1,6 @@
 """Simulation speed: simulated seconds per wall second of a walk with the human policy.
 
-:func:`exo_sim.core.walk.run_walk` (what ``exo-sim walk`` runs): MuJoCo planar human, 500 Hz
+:func:`exo_sim.core.walk.walk.run_walk` (what ``exo-sim walk`` runs): MuJoCo planar human, 500 Hz
 physics, 100 Hz control, the trained human policy (``models/human_policy``) and an ECN in the
 loop (an untrained network of the shipped architecture: speed does not depend on the weights).
 ``sim_real_time_factor`` = simulated time walked / wall time, median over repeats.
@@ -25,8 +25,8 @@ TARGET = 10.0
 
 def _require():
     try:
-        from exo_sim.core.runner import default_policy_dir, resolve_policy, WalkConfig
-        from exo_sim.core.walk import run_walk
+        from exo_sim.core.walk.runner import default_policy_dir, resolve_policy, WalkConfig
+        from exo_sim.core.walk.walk import run_walk
     except ImportError as exc:
         raise Skip(f'exo_sim walk not available: {exc}') from exc
     return default_policy_dir, resolve_policy, WalkConfig, run_walk

@@ -1,10 +1,10 @@
 """PPO training throughput: environment steps per second, collection plus update, planar human.
 
-:func:`exo_sim.core.train.train` (what ``exo-sim train-hcn`` runs) with its default run size
+:func:`exo_sim.core.hcn.train.train` (what ``exo-sim train-hcn`` runs) with its default run size
 (4 environments x 512 steps per rollout, minibatch 512, 5 epochs, 128x128 networks, torch on one
 thread), seed 0, from scratch (curriculum stage 0, pelvis support on), for :data:`ROLLOUTS`
 rollouts, with 1 worker (DummyVecEnv in the learner's process) and with 2 worker processes
-(:class:`exo_sim.core.vec_env.GroupedVecEnv`, two environments each). Both runs compute the
+(:class:`exo_sim.core.scale.vec_env.GroupedVecEnv`, two environments each). Both runs compute the
 same thing (the same weights bit for bit), so the ratio is the speed-up alone.
 
 A rate is environment steps / wall seconds from the end of the first rollout to the end of the
@@ -38,7 +38,7 @@ N_ENVS = 4
 def timed_run(workers: int, *, ray_address: str | None = None,
               rollouts: int = ROLLOUTS) -> dict:
     """One training run; its rate (env steps/s after the first rollout) and the load average."""
-    from exo_sim.core.train import TrainConfig, train
+    from exo_sim.core.hcn.train import TrainConfig, train
     out = Path(tempfile.mkdtemp(prefix='bench_train_'))
     cfg = TrainConfig(out_dir=str(out), n_envs=N_ENVS, total_steps=rollouts * N_ENVS * 512,
                       checkpoint_s=1e9, workers=workers, ray_address=ray_address)

@@ -36,7 +36,7 @@ def export_checkpoint(run: Path, steps: int,
     these bounds (m/s); walks then regulate within them.
     """
     from stable_baselines3 import PPO
-    from exo_sim.core.train import export_policy
+    from exo_sim.core.hcn.train import export_policy
     folder = run / 'exports' / str(steps)
     if (folder / 'policy_card.json').is_file():
         return folder
@@ -45,7 +45,7 @@ def export_checkpoint(run: Path, steps: int,
     vecnorm = SimpleNamespace(obs_rms=SimpleNamespace(mean=np.array(state['obs_mean']),
                                                       var=np.array(state['obs_var'])),
                               clip_obs=10.0)
-    from exo_sim.core.train import stage_for
+    from exo_sim.core.hcn.train import stage_for
     state = json.loads((run / 'train_state.json').read_text())
     curriculum = int(state.get('curriculum_steps', state['total_steps']))
     export_policy(model, vecnorm, folder, {'training': {
@@ -58,7 +58,7 @@ def export_checkpoint(run: Path, steps: int,
 
 def score(rows: list[dict]) -> dict:
     """Walk-table counts and the level 1.2 m/s median-body moment correlations."""
-    from exo_sim.core.walk import tracks_speed
+    from exo_sim.core.walk.walk import tracks_speed
     ok = [r for r in rows if not r['fell']]
     within = [r for r in ok if tracks_speed(r)]
     level = [r for r in rows if r['body'] == 'median' and r['speed_mps'] == 1.2
@@ -84,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
                     help='speed-input bounds the run trained with (m/s); default: from '
                          'train_state.json when it trained with --speed-regulation, else none')
     args = ap.parse_args(argv)
-    from exo_sim.core.policy import load_policy
-    from exo_sim.core.walk import run_walk_table
+    from exo_sim.core.hcn.policy import load_policy
+    from exo_sim.core.walk.walk import run_walk_table
     run = Path(args.run)
     out = run / 'select.json'
     input_range = args.speed_input_range

@@ -14,7 +14,7 @@ import subprocess
 import pytest
 
 from exo_controller.core.model_io import load_model
-from exo_sim.core.runner import default_policy_dir
+from exo_sim.core.walk.runner import default_policy_dir
 from helpers.ros_env import wait_until
 
 pytestmark = pytest.mark.slow

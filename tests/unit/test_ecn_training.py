@@ -12,13 +12,13 @@ from exo_controller.core.features import build_features, DEFAULT_DELAY_S, N_FEAT
 from exo_controller.core.model_io import load_model
 from exo_controller.core.network import make_network
 from exo_sim.cli import main
-from exo_sim.core.ecn_dataset import (collect_episode, draw_episode_specs, EpisodeSpec,
+from exo_sim.core.ecn.dataset import (collect_episode, draw_episode_specs, EpisodeSpec,
                                       lowpass, mirror, segment_samples)
-from exo_sim.core.ecn_fit import ecn_loss, fit_ecn, fold_scaler, InputScaler, \
+from exo_sim.core.ecn.fit import ecn_loss, fit_ecn, fold_scaler, InputScaler, \
     normalized_target
-from exo_sim.core.ecn_training import TrainEcnConfig
+from exo_sim.core.ecn.training import TrainEcnConfig
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.runner import default_policy_dir
+from exo_sim.core.walk.runner import default_policy_dir
 
 
 def test_episode_specs_are_seeded_and_in_range():
@@ -207,12 +207,12 @@ def test_extra_policies_alternate_episodes_and_are_recorded(tmp_path):
                  '--extra-policy', str(tmp_path / 'missing')]) == 2
 
 
-# --- distillation (exo_sim.core.ecn_distill) ----------------------------------------------
+# --- distillation (exo_sim.core.ecn.distill) ----------------------------------------------
 
 
 def test_student_fit_matches_its_teacher_on_raw_and_mirrored_states():
     from exo_controller.core.network import NumpyEcn
-    from exo_sim.core.ecn_distill import DistillConfig, fit_student
+    from exo_sim.core.ecn.distill import DistillConfig, fit_student
     rng = np.random.default_rng(0)
     teacher_net = make_network(7).double().eval()
     teacher = NumpyEcn(teacher_net.state_dict())
@@ -232,7 +232,7 @@ def test_student_fit_matches_its_teacher_on_raw_and_mirrored_states():
 
 
 def test_distill_config_is_validated_and_off_with_zero_episodes(tmp_path):
-    from exo_sim.core.ecn_distill import DistillConfig
+    from exo_sim.core.ecn.distill import DistillConfig
     with pytest.raises(ConfigError):
         DistillConfig(episodes=0)
     with pytest.raises(ConfigError):
@@ -247,7 +247,7 @@ def test_distill_config_is_validated_and_off_with_zero_episodes(tmp_path):
 
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
 def test_smoke_training_ships_the_distilled_student_and_keeps_the_teachers(tmp_path):
-    from exo_sim.core.ecn_distill import MeanEcn
+    from exo_sim.core.ecn.distill import MeanEcn
     out, log = tmp_path / 'ecn_level', tmp_path / 'log'
     assert main(['train-ecn', '--terrain', 'level', '--out', str(out), '--smoke', '--log',
                  str(log), '--seed', '4']) == 0
@@ -290,8 +290,8 @@ def test_without_distillation_the_first_trained_network_is_shipped(tmp_path):
 def test_fitting_primitives_import_neither_training_nor_distillation():
     """Training imports distillation and both import ecn_fit; nothing imports back up."""
     import ast
-    import exo_sim.core.ecn_distill as distill
-    import exo_sim.core.ecn_fit as fit
+    import exo_sim.core.ecn.distill as distill
+    import exo_sim.core.ecn.fit as fit
 
     def imported(module) -> set[str]:
         tree = ast.parse(open(module.__file__).read())
@@ -299,5 +299,5 @@ def test_fitting_primitives_import_neither_training_nor_distillation():
             alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
             for alias in node.names}
 
-    assert 'exo_sim.core.ecn_training' not in imported(distill)
-    assert not {'exo_sim.core.ecn_training', 'exo_sim.core.ecn_distill'} & imported(fit)
+    assert 'exo_sim.core.ecn.training' not in imported(distill)
+    assert not {'exo_sim.core.ecn.training', 'exo_sim.core.ecn.distill'} & imported(fit)

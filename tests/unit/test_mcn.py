@@ -8,10 +8,10 @@ import pytest
 from safetensors.numpy import load_file, save_file
 
 from exo_sim import cli_mcn
-from exo_sim.core.mcn import achieved_torque, load_mcn, make_mcn, mcn_loss, McnFileError, \
+from exo_sim.core.mcn.network import achieved_torque, load_mcn, make_mcn, mcn_loss, McnFileError, \
     NumpyMcn, optimal_activations, reference_cycle, sample_dataset, SampleConfig, save_mcn, \
     subset
-from exo_sim.core.muscles import MUSCLE_NAMES
+from exo_sim.core.sim.muscles import MUSCLE_NAMES
 
 
 def _parser():

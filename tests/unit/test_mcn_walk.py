@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from exo_sim import cli_mcn
-from exo_sim.core.mcn import load_mcn
-from exo_sim.core.mcn_walk import MuscleHumanSim
-from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
-from exo_sim.core.muscles import MUSCLE_NAMES, MuscleOptions
-from exo_sim.core.simulator import SimConfig
+from exo_sim.core.mcn.network import load_mcn
+from exo_sim.core.mcn.walk import MuscleHumanSim
+from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
+from exo_sim.core.sim.muscles import MUSCLE_NAMES, MuscleOptions
+from exo_sim.core.sim.simulator import SimConfig
 
 REPO = Path(__file__).resolve().parents[2]
 MCN_DIR = REPO / 'models' / 'mcn'

@@ -14,8 +14,8 @@ from exo_controller.core.mlp_folder import environment_versions, load_mlp_folder
 from exo_controller.core.model_io import load_model, save_model
 from exo_controller.core.network import make_network
 from exo_sim.core.errors import ExoSimError, McnFileError, PolicyFileError
-from exo_sim.core.mcn import load_mcn
-from exo_sim.core.policy import CARD_FILE as POLICY_CARD, load_policy, save_policy, WalkPolicy
+from exo_sim.core.mcn.network import load_mcn
+from exo_sim.core.hcn.policy import CARD_FILE as POLICY_CARD, load_policy, save_policy, WalkPolicy
 
 MODELS = Path(__file__).resolve().parents[2] / 'models'
 SPEC = MlpFolderSpec(kind='test', card_file='card.json', weights_file='w.safetensors')

@@ -13,12 +13,13 @@ import sys
 import numpy as np
 import pytest
 
-from exo_sim.core.env import ExoWalkEnv, TaskRanges
-from exo_sim.core.env_group import ProcessWorker
+from exo_sim.core.hcn.env import ExoWalkEnv, TaskRanges
+from exo_sim.core.scale.env_group import ProcessWorker
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.parallel import map_jobs
-from exo_sim.core.workers import check_ray_address, check_workers, split_groups, WorkerLostError
-from exo_sim.core.runner import default_policy_dir, resolve_policy
+from exo_sim.core.scale.parallel import map_jobs
+from exo_sim.core.scale.workers import (check_ray_address, check_workers, split_groups,
+                                        WorkerLostError)
+from exo_sim.core.walk.runner import default_policy_dir, resolve_policy
 
 # episodes of 15 steps (0.15 s) and falls: resets inside the compared window
 _ENV = partial(ExoWalkEnv, TaskRanges(speed_mps=(0.8, 1.8), slopes_deg=(-5.0, 0.0, 5.0)),
@@ -48,7 +49,7 @@ def test_bad_worker_counts_and_addresses_are_named():
 
 def test_grouped_vec_env_steps_exactly_like_dummy_vec_env():
     from stable_baselines3.common.vec_env import DummyVecEnv
-    from exo_sim.core.vec_env import GroupedVecEnv
+    from exo_sim.core.scale.vec_env import GroupedVecEnv
     fns = [_ENV] * 3
     dummy = DummyVecEnv(fns)
     grouped = GroupedVecEnv(fns, 2)
@@ -109,9 +110,9 @@ def test_map_jobs_returns_results_in_item_order():
 
 def test_nothing_imports_ray_unless_asked():
     code = ('import sys; from exo_sim.cli import build_parser; build_parser(); '
-            'import exo_sim.core.train, exo_sim.core.vec_env, exo_sim.core.walk, '
-            'exo_sim.core.ecn_training, exo_sim.core.ecn_grid; '
-            'from exo_sim.core.parallel import map_jobs; map_jobs(abs, [-1, 2], workers=2); '
+            'import exo_sim.core.hcn.train, exo_sim.core.scale.vec_env, exo_sim.core.walk.walk, '
+            'exo_sim.core.ecn.training, exo_sim.core.ecn.grid; '
+            'from exo_sim.core.scale.parallel import map_jobs; map_jobs(abs, [-1, 2], workers=2); '
             "print('ray' in sys.modules)")
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=300)
@@ -120,7 +121,7 @@ def test_nothing_imports_ray_unless_asked():
 
 
 def test_training_gives_the_same_weights_with_one_and_two_workers(tmp_path):
-    from exo_sim.core.train import train, TrainConfig
+    from exo_sim.core.hcn.train import train, TrainConfig
     size = dict(total_steps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=1,
                 checkpoint_s=1e9)
     weights = []
@@ -136,7 +137,7 @@ def test_training_gives_the_same_weights_with_one_and_two_workers(tmp_path):
 
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
 def test_walk_table_rows_do_not_depend_on_the_workers():
-    from exo_sim.core.walk import run_walk_table
+    from exo_sim.core.walk.walk import run_walk_table
     policy = resolve_policy('')
     kwargs = dict(policy=policy, speeds=(1.2,), slopes=(0.0, 5.0),
                   bodies={'small': (1.55, 53.6)})
@@ -154,7 +155,7 @@ def test_walk_table_rows_do_not_depend_on_the_workers():
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
 def test_ecn_episodes_do_not_depend_on_the_workers():
     from exo_controller.core.network import make_network, NumpyEcn
-    from exo_sim.core.ecn_dataset import collect_episodes, draw_episode_specs
+    from exo_sim.core.ecn.dataset import collect_episodes, draw_episode_specs
     policy = resolve_policy('')
     ecn = NumpyEcn(make_network(4).double().state_dict())
     specs = draw_episode_specs(3, slope_deg=5.0, duration_s=1.0, seed=11)

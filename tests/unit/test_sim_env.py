@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_sim.core.env import ACTION_NAMES, ExoWalkEnv, FULL_RANGES, OBS_NAMES, TaskRanges
+from exo_sim.core.hcn.env import ACTION_NAMES, ExoWalkEnv, FULL_RANGES, OBS_NAMES, TaskRanges
 from exo_sim.core.errors import ConfigError
 
 
@@ -112,7 +112,7 @@ def test_reward_versions_speed_term_uses_the_stride_average():
     assert info_new['reward_terms']['speed'] == pytest.approx(
         np.exp(-25 * (new.stride_speed_mps - 1.2) ** 2))
     assert info_old['reward_terms']['speed'] == pytest.approx(np.exp(-4 * (vx - 1.2) ** 2))
-    from exo_sim.core.env import REWARD_VERSIONS
+    from exo_sim.core.hcn.env import REWARD_VERSIONS
     for weights in REWARD_VERSIONS.values():
         assert sum(weights.values()) == pytest.approx(1.0)
     with pytest.raises(ConfigError, match='reward_version'):

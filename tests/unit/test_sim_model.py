@@ -8,10 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from exo_sim.core.anthropometry import make_anthropometry, MAX_HEIGHT_M, MAX_MASS_KG, \
+from exo_sim.core.sim.anthropometry import make_anthropometry, MAX_HEIGHT_M, MAX_MASS_KG, \
     MIN_HEIGHT_M, MIN_MASS_KG
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.model_builder import build_model, EXO_JOINTS, gravity_vector, LEG_JOINTS, \
+from exo_sim.core.sim.model_builder import build_model, EXO_JOINTS, gravity_vector, LEG_JOINTS, \
     ModelOptions
 
 

@@ -6,12 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from exo_sim.core.anthropometry import make_anthropometry, MAX_HEIGHT_M, MAX_MASS_KG, \
+from exo_sim.core.sim.anthropometry import make_anthropometry, MAX_HEIGHT_M, MAX_MASS_KG, \
     MEDIAN_HEIGHT_M, MEDIAN_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
-from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
-from exo_sim.core.muscles import build_muscle_mjcf, MUSCLE_NAMES, MuscleModel, \
+from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
+from exo_sim.core.sim.muscles import build_muscle_mjcf, MUSCLE_NAMES, MuscleModel, \
     MuscleModelError, MuscleOptions, strength_scale
-from exo_sim.core.reference import ReferenceLibrary
+from exo_sim.core.sim.reference import ReferenceLibrary
 
 # Anatomy written out independently of the module's table: +1 = flexion (ankle: dorsiflexion)
 # torque at that joint kind when the muscle pulls, -1 = extension / plantarflexion.

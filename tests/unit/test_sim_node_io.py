@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.node_io import ExoCommandInput, SimNodeConfig
-from exo_sim.core.runner import WalkConfig
+from exo_sim.core.walk.node_io import ExoCommandInput, SimNodeConfig
+from exo_sim.core.walk.runner import WalkConfig
 
 
 def test_command_maps_names_to_exo_order_and_clips():
@@ -67,12 +67,12 @@ def _sim_params(**changes):
     ({'publish_clock': 'maybe'}, "'publish_clock'"),
 ])
 def test_sim_node_settings_refused_naming_the_parameter(changes, words):
-    from exo_sim.core.node_io import sim_node_config
+    from exo_sim.core.walk.node_io import sim_node_config
     with pytest.raises(ConfigError, match=words):
         sim_node_config(_sim_params(**changes))
 
 
 def test_sim_node_settings_defaults():
-    from exo_sim.core.node_io import sim_node_config
+    from exo_sim.core.walk.node_io import sim_node_config
     cfg = sim_node_config(_sim_params(real_time_factor=2.0))
     assert cfg.publish_clock and cfg.walk.seed == 0 and cfg.walk.actuation_delay_s == 0.025

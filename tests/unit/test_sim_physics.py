@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from exo_sim.core.delay import DelayLine, effective_delay_s
+from exo_sim.core.sim.delay import DelayLine, effective_delay_s
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
-from exo_sim.core.reference import ReferenceLibrary, stride_length_m
-from exo_sim.core.simulator import HumanSim, SimConfig
+from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
+from exo_sim.core.sim.reference import ReferenceLibrary, stride_length_m
+from exo_sim.core.sim.simulator import HumanSim, SimConfig
 
 
 def test_delay_line_applies_commands_after_the_delay():

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_sim.core.reference import load_schwartz_means
-from exo_sim.core.runner import SimRunner, WalkConfig
-from exo_sim.core.sensors import PELVIS_TILT_RAD, sensed_angles
+from exo_sim.core.sim.reference import load_schwartz_means
+from exo_sim.core.walk.runner import SimRunner, WalkConfig
+from exo_sim.core.sim.sensors import PELVIS_TILT_RAD, sensed_angles
 
 
 def test_pelvis_tilt_is_the_schwartz_free_speed_mean():

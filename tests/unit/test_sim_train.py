@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from exo_sim.cli import main
-from exo_sim.core.env import ExoWalkEnv
+from exo_sim.core.hcn.env import ExoWalkEnv
 from exo_sim.core.errors import ConfigError, PolicyFileError
-from exo_sim.core.policy import CARD_FILE, load_policy
-from exo_sim.core.train import assist_for, export_policy, ranges_for, stage_for, TrainConfig
+from exo_sim.core.hcn.policy import CARD_FILE, load_policy
+from exo_sim.core.hcn.train import assist_for, export_policy, ranges_for, stage_for, TrainConfig
 
 
 def test_smoke_training_writes_log_checkpoint_and_policy(tmp_path):
@@ -129,7 +129,7 @@ def test_late_slopes_replace_the_slopes_beyond_the_curriculum_only():
 
 def test_training_logs_of_resumed_jobs_are_joined_at_the_resume_point(tmp_path):
     from exo_sim.core.errors import PolicyFileError
-    from exo_sim.core.publish import read_training_logs
+    from exo_sim.core.hcn.publish import read_training_logs
     header = 'steps,wall_s,episodes,mean_reward,mean_episode_s,fall_rate,stage,assist_scale,fps\n'
     first = tmp_path / 'a.csv'
     first.write_text(header + ''.join(f'{s},{s / 10},1,1,1,0,3,0,10\n'
@@ -146,14 +146,14 @@ def test_training_logs_of_resumed_jobs_are_joined_at_the_resume_point(tmp_path):
 
 
 def _mlp_policy(rng, sizes=(23, 8, 6), card=None):
-    from exo_sim.core.policy import WalkPolicy
+    from exo_sim.core.hcn.policy import WalkPolicy
     weights = [(rng.normal(size=(o, i)), rng.normal(size=o)) for i, o in zip(sizes, sizes[1:])]
     return WalkPolicy(weights, activation='tanh', obs_mean=rng.normal(size=23),
                       obs_var=rng.uniform(0.5, 2.0, size=23), clip_obs=10.0, card=card)
 
 
 def test_average_policies_is_the_parameter_mean_and_rejects_other_architectures():
-    from exo_sim.core.policy import average_policies
+    from exo_sim.core.hcn.policy import average_policies
     rng = np.random.default_rng(3)
     a, b = _mlp_policy(rng), _mlp_policy(rng)
     same = average_policies([a, a])
@@ -173,7 +173,7 @@ def test_average_policies_is_the_parameter_mean_and_rejects_other_architectures(
 
 
 def test_average_policy_cli_records_its_sources_and_keeps_the_input_range(tmp_path):
-    from exo_sim.core.policy import save_policy
+    from exo_sim.core.hcn.policy import save_policy
     rng = np.random.default_rng(4)
     folders = []
     for i, steps in enumerate((100, 200)):
@@ -229,7 +229,7 @@ def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
 
 
 def test_corner_envs_draw_the_hard_corner_beyond_the_curriculum_only():
-    from exo_sim.core.train import CORNER_RANGES, ranges_per_env
+    from exo_sim.core.hcn.train import CORNER_RANGES, ranges_per_env
     cfg = TrainConfig(out_dir='x', n_envs=4, corner_envs=1)
     assert ranges_per_env(0.5, cfg) == [stage_for(0.5)[1]] * 4      # curriculum: no corner
     late = ranges_per_env(2.0, cfg)
@@ -268,7 +268,7 @@ def test_resume_refuses_a_checkpoint_outside_the_run_folder(tmp_path, capsys, wh
 
 def test_one_flipped_bit_in_the_policy_weights_is_refused(tmp_path):
     import hashlib
-    from exo_sim.core.policy import save_policy, WEIGHTS_FILE
+    from exo_sim.core.hcn.policy import save_policy, WEIGHTS_FILE
     folder = save_policy(tmp_path / 'pol', _mlp_policy(np.random.default_rng(5)), {})
     weights = folder / WEIGHTS_FILE
     expected = hashlib.sha256(weights.read_bytes()).hexdigest()

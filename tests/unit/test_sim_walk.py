@@ -11,8 +11,8 @@ import pytest
 from exo_controller.core.model_io import save_model
 from exo_controller.core.network import make_network
 from exo_sim.cli import main
-from exo_sim.core.runner import default_policy_dir, resolve_policy, WalkConfig
-from exo_sim.core.walk import run_walk
+from exo_sim.core.walk.runner import default_policy_dir, resolve_policy, WalkConfig
+from exo_sim.core.walk.walk import run_walk
 
 REQUIRED = {'fell', 'time_walked_s', 'commanded_speed_mps', 'mean_speed_mps', 'slope_deg',
             'body_mass_kg', 'body_height_m', 'pelvis_assist_force_max_n', 'real_time_factor',
@@ -82,7 +82,7 @@ def test_walk_bag_is_readable_rosbag2_mcap(tmp_path):
 
 
 def test_walk_table_markdown_counts_successes():
-    from exo_sim.core.walk import tracks_speed, walk_table_markdown
+    from exo_sim.core.walk.walk import tracks_speed, walk_table_markdown
     errors = {-5.0: 0.10, 0.0: 0.15, 5.0: 0.0}  # the +5 walk falls: not counted either way
     rows = [{'body': 'median', 'speed_mps': 1.2, 'slope_deg': s, 'fell': s > 0,
              'time_walked_s': 3.0 if s <= 0 else 1.5, 'mean_speed_mps': 1.1,

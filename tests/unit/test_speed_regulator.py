@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from exo_sim.core.env import ExoWalkEnv
+from exo_sim.core.hcn.env import ExoWalkEnv
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.runner import SimRunner, speed_input_range_mps, WalkConfig
-from exo_sim.core.speed_regulator import SpeedRegulator, SpeedRegulatorConfig
-from exo_sim.core.train import TrainConfig
+from exo_sim.core.walk.runner import SimRunner, speed_input_range_mps, WalkConfig
+from exo_sim.core.sim.speed_regulator import SpeedRegulator, SpeedRegulatorConfig
+from exo_sim.core.hcn.train import TrainConfig
 
 
 def test_pi_law_raises_the_input_when_too_slow_and_respects_the_limits():

@@ -64,12 +64,12 @@ WORKER_LOSS_RESUMES = 3
 
 def _run_train(args) -> int:
     import signal
-    from exo_sim.core.train import default_out_dir, train, TrainConfig
+    from exo_sim.core.hcn.train import default_out_dir, train, TrainConfig
     # SIGTERM and SIGINT (also for a background job, where SIGINT starts out ignored) stop
     # training cleanly: the final checkpoint and export are written in train()'s finally.
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    from exo_sim.core.env import REWARD_VERSION
+    from exo_sim.core.hcn.env import REWARD_VERSION
     out = args.out or default_out_dir()
     version = args.reward_version or REWARD_VERSION
     common = {'out_dir': out, 'seed': args.seed, 'resume': args.resume,
@@ -85,7 +85,7 @@ def _run_train(args) -> int:
             {'total_steps': args.steps, 'n_envs': args.n_envs, 'checkpoint_s': args.checkpoint_s})
     from dataclasses import replace
     from exo_sim.core.errors import ConfigError
-    from exo_sim.core.workers import WorkerLostError
+    from exo_sim.core.scale.workers import WorkerLostError
     workers = resolve_workers(args, 'train-hcn')
     if workers is None:
         return 2
@@ -134,7 +134,7 @@ def _add_publish(sub) -> None:
 def _run_publish(args) -> int:
     import json
     from pathlib import Path
-    from exo_sim.core.publish import publish_policy
+    from exo_sim.core.hcn.publish import publish_policy
     table = (json.loads((Path(args.table) / 'table.json').read_text()) if args.table
              else None)
     out = publish_policy(args.run, args.out, table=table, command=args.command,
@@ -153,7 +153,7 @@ def _add_average(sub) -> None:
 
 def _run_average(args) -> int:
     from exo_sim.core.errors import PolicyFileError
-    from exo_sim.core.policy import average_policies, load_policy, save_policy
+    from exo_sim.core.hcn.policy import average_policies, load_policy, save_policy
     try:
         policies = [load_policy(f) for f in args.policies]
         ranges = {tuple(p.card.get('speed_input_range_mps', ())) for p in policies}

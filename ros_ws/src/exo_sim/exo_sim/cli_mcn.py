@@ -44,7 +44,7 @@ def add_parser(sub) -> None:
 
 
 def _add_walk_parser(sub) -> None:
-    from exo_sim.core.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
+    from exo_sim.core.sim.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
     w = sub.add_parser('mcn-walk', help='closed-loop walk on the muscle model: human policy '
                        '-> PD torque -> MCN -> muscles (summary.json, timeseries.csv)')
     w.add_argument('--speed', type=float, required=True, help='commanded speed, m/s')
@@ -88,10 +88,10 @@ def run_walk(args) -> int:
     """Run ``mcn-walk``; exit 0 when the summary was written (even after a fall), 2 on errors."""
     import csv
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.mcn import load_mcn
-    from exo_sim.core.mcn_walk import run_mcn_walk, timeseries_rows
-    from exo_sim.core.muscles import MuscleOptions
-    from exo_sim.core.runner import resolve_policy, WalkConfig
+    from exo_sim.core.mcn.network import load_mcn
+    from exo_sim.core.mcn.walk import run_mcn_walk, timeseries_rows
+    from exo_sim.core.sim.muscles import MuscleOptions
+    from exo_sim.core.walk.runner import resolve_policy, WalkConfig
     try:
         config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
                             mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
@@ -151,7 +151,7 @@ def _command(default: str) -> str:
 def run_train(args) -> int:
     """Train and save; exit 0, or 2 on bad settings."""
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.mcn import save_mcn, train_mcn, TrainMcnConfig
+    from exo_sim.core.mcn.network import save_mcn, train_mcn, TrainMcnConfig
     cmd = _command(f'exo-sim train-mcn --out {args.out}')
     kw = {'seed': args.seed, 'command': cmd}
     if args.smoke:
@@ -179,8 +179,8 @@ def run_train(args) -> int:
 def run_check(args) -> int:
     """Evaluate an MCN on held-out states and the 1.2 m/s reference cycle; exit 2 on errors."""
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.mcn import load_mcn, mcn_loss, optimal_activations, reference_cycle, \
-        sample_dataset, SampleConfig, subset, tracking_metrics
+    from exo_sim.core.mcn.network import load_mcn, mcn_loss, optimal_activations, \
+        reference_cycle, sample_dataset, SampleConfig, subset, tracking_metrics
     try:
         net = load_mcn(args.model)
     except ExoSimError as err:
@@ -229,8 +229,8 @@ def _figure(cycle, act, opt, path: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import numpy as np
-    from exo_sim.core.mcn import achieved_torque
-    from exo_sim.core.model_builder import LEG_JOINTS
+    from exo_sim.core.mcn.network import achieved_torque
+    from exo_sim.core.sim.model_builder import LEG_JOINTS
     phase = np.linspace(0.0, 100.0, len(cycle))
     tau = achieved_torque(cycle, act)
     tau_opt = achieved_torque(cycle, opt)

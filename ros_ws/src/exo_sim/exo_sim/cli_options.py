@@ -21,14 +21,14 @@ def resolve_workers(args, command: str) -> int | None:
     :returns: the count, or None after printing a one-line error (the caller exits 2).
     """
     from exo_sim.core.errors import ConfigError
-    from exo_sim.core.workers import available_cpus, check_ray_address, check_workers
+    from exo_sim.core.scale.workers import available_cpus, check_ray_address, check_workers
     try:
         check_ray_address(args.ray_address)
         if args.workers is not None:
             return check_workers(args.workers, what='--workers')
         if args.ray_address is None:
             return available_cpus()
-        from exo_sim.core import ray_backend
+        from exo_sim.core.scale import ray_backend
         ray_backend.connect(args.ray_address)
         return ray_backend.cluster_cpus()
     except ConfigError as exc:

@@ -16,7 +16,7 @@ import sys
 
 def add_parser(sub) -> None:
     """Register ``train-ecn``."""
-    from exo_sim.core.ecn_dataset import TERRAIN_SLOPES_DEG
+    from exo_sim.core.ecn.dataset import TERRAIN_SLOPES_DEG
     p = sub.add_parser('train-ecn', help='train an ECN in the simulation (paper Eq. 2)')
     p.add_argument('--terrain', required=True,
                    help=f"terrain: one of {', '.join(sorted(TERRAIN_SLOPES_DEG))} (level, "
@@ -72,8 +72,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     """Train; exit 0 on success, 2 on bad settings or an unreadable policy."""
     from exo_sim.cli_options import resolve_workers
-    from exo_sim.core.ecn_grid import parse_seeds, parse_terrains
-    from exo_sim.core.ecn_training import train_ecn, TrainEcnConfig
+    from exo_sim.core.ecn.grid import parse_seeds, parse_terrains
+    from exo_sim.core.ecn.training import train_ecn, TrainEcnConfig
     from exo_sim.core.errors import ExoSimError
     try:
         terrains = parse_terrains(args.terrain)
@@ -127,15 +127,15 @@ def run(args) -> int:
 
 
 def _run_grid(cfg, args, terrains: list[str], seeds: list[int], workers: int) -> int:
-    """Run the grid of ``cfg`` over terrains x seeds (exo_sim.core.ecn_grid); writes grid.json.
+    """Run the grid of ``cfg`` over terrains x seeds (exo_sim.core.ecn.grid); writes grid.json.
 
     :raises ExoSimError: bad settings or a failed run.
     """
     import json
     from pathlib import Path
     import time
-    from exo_sim.core.ecn_grid import grid_jobs, run_grid
-    from exo_sim.core.runner import resolve_policy
+    from exo_sim.core.ecn.grid import grid_jobs, run_grid
+    from exo_sim.core.walk.runner import resolve_policy
     resolve_policy(cfg.policy)  # an unreadable policy fails here once, not in every job
     jobs = grid_jobs(cfg, args.out, terrains, seeds)
     t0 = time.monotonic()

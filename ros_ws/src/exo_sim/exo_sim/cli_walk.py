@@ -10,7 +10,7 @@ import sys
 
 def add_parser(sub) -> None:
     """Register ``walk``."""
-    from exo_sim.core.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
+    from exo_sim.core.sim.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
     p = sub.add_parser('walk', help='simulate one walk and write summary.json')
     p.add_argument('--speed', type=float, required=True, help='commanded speed, m/s')
     p.add_argument('--slope', type=float, default=0.0, help='slope, deg, incline positive')
@@ -50,8 +50,8 @@ def run_table(args) -> int:
     import time
     from exo_sim.cli_options import resolve_workers
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.runner import resolve_policy
-    from exo_sim.core.walk import run_walk_table, walk_table_markdown
+    from exo_sim.core.walk.runner import resolve_policy
+    from exo_sim.core.walk.walk import run_walk_table, walk_table_markdown
     try:
         speeds = tuple(float(v) for v in args.speeds.split(','))
         slopes = tuple(float(v) for v in args.slopes.split(','))
@@ -63,7 +63,7 @@ def run_table(args) -> int:
     if workers is None:
         return 2
     from exo_controller.core.errors import ExoControllerError
-    from exo_sim.core.walk import make_ecn_controller
+    from exo_sim.core.walk.walk import make_ecn_controller
     if args.ecn is not None:
         try:  # once here: a bad model is one message, not one failure per worker
             make_ecn_controller(args.ecn)
@@ -98,8 +98,8 @@ def run_table(args) -> int:
 def run(args) -> int:
     """Run the walk; exit 0 when the summary was written (even if the human fell)."""
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.runner import resolve_policy, WalkConfig
-    from exo_sim.core.walk import records_arrays, run_walk
+    from exo_sim.core.walk.runner import resolve_policy, WalkConfig
+    from exo_sim.core.walk.walk import records_arrays, run_walk
     try:
         config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
                             mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
@@ -142,7 +142,7 @@ def run(args) -> int:
                        + [f'{v:.1f}' for v in arr['grf_n'][i]])
     s = result.summary
     if args.bag:
-        from exo_sim.core.bag import write_walk_bag
+        from exo_sim.core.walk.bag import write_walk_bag
         bag = out / 'bag'
         if bag.exists():
             import shutil

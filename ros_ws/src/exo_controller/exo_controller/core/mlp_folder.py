@@ -1,8 +1,8 @@
 """An MLP folder: one safetensors weight file and one JSON card, saved and loaded one way.
 
 The ECN (:mod:`exo_controller.core.model_io`), the muscle coordination network
-(``exo_sim.core.mcn``) and the human policy (``exo_sim.core.policy``) are each stored as a
-folder holding a card and a weight file; what differs between them (file names, card fields,
+(``exo_sim.core.mcn.network``) and the human policy (``exo_sim.core.hcn.policy``) are each stored
+as a folder holding a card and a weight file; what differs between them (file names, card fields,
 tensor layout) is described by an :class:`MlpFolderSpec` and checked by the caller's
 validators. Everything else is here, once:
 

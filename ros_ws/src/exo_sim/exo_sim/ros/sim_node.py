@@ -12,7 +12,7 @@ Publishes (100 Hz of simulated time, RELIABLE):
 
 Subscribes ``exo/torque_command`` (JointState, effort N*m by joint name; best-effort QoS, so
 reliable publishers match too); the command is applied through the simulator's actuation delay.
-All physics and bookkeeping are in :class:`exo_sim.core.runner.SimRunner`.
+All physics and bookkeeping are in :class:`exo_sim.core.walk.runner.SimRunner`.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from sensor_msgs.msg import JointState
 from exo_controller.core.problem_log import held_back_note, ProblemLog
 from exo_controller.ros.parameters import declare_and_read
 from exo_sim.core.errors import ConfigError, ExoSimError
-from exo_sim.core.model_builder import EXO_JOINTS, LEG_JOINTS
-from exo_sim.core.node_io import ExoCommandInput, sim_node_config
-from exo_sim.core.runner import resolve_policy, SimRunner
+from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
+from exo_sim.core.walk.node_io import ExoCommandInput, sim_node_config
+from exo_sim.core.walk.runner import resolve_policy, SimRunner
 
 PARAMETERS: dict[str, tuple[object, str]] = {
     'speed_mps': (1.2, 'Commanded walking speed, m/s (0.3-3.0; the policy is trained on '
