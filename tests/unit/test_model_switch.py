@@ -67,7 +67,7 @@ def test_model_switch_runs_the_blend_at_the_next_period(gait):
     switch = ModelSwitch(sources['ecn_level'], PERIOD_S, 0.1)
     out = [switch.torque_nm(kin[k]) for k in range(100)]
     switch.request(sources['ecn_incline_5'])
-    assert switch.blending and switch.target.name == 'ecn_incline_5'
+    assert switch.pending and switch.target.name == 'ecn_incline_5'
     out += [switch.torque_nm(kin[k]) for k in range(100, len(kin))]
     old = sources['ecn_level'].torque_nm(kin)
     new = sources['ecn_incline_5'].torque_nm(kin)
@@ -76,7 +76,7 @@ def test_model_switch_runs_the_blend_at_the_next_period(gait):
     np.testing.assert_allclose(np.array(out[100:]),
                                blend_sequences(old[100:], new[100:], PERIOD_S, 0.1),
                                rtol=0, atol=1e-9)
-    assert not switch.blending and switch.source.name == 'ecn_incline_5'
+    assert not (switch.blending or switch.pending) and switch.source.name == 'ecn_incline_5'
     assert switch.switches == 1
 
 

@@ -170,9 +170,10 @@ class ModelSwitch:
     :param blend_s: crossfade time of later switches, s (>= 0); :meth:`request` can override.
 
     Call :meth:`torque_nm` once per control period; :meth:`request` at any time: the switch
-    starts at the next call (a period boundary). A request during a blend restarts the blend
-    from the torque being output: the currently blended output becomes the old side, frozen as
-    the mix of the two sources it was blending.
+    starts at the next period (a boundary). A request during a blend restarts the blend from
+    the torque being output: the old side becomes the mix of the two sources it was blending,
+    frozen at its current weights. The node (:class:`~exo_controller.core.controller.
+    EcnController`) and ``exo-eval evaluate --model auto`` both drive this class.
     """
 
     def __init__(self, source: TorqueSource, period_s: float, blend_s: float) -> None:
@@ -183,12 +184,18 @@ class ModelSwitch:
         self._pending: tuple[TorqueSource, float] | None = None
         self._old: _Mixture | None = None
         self._blend: TorqueBlend | None = None
+        self._continuous = False  # a torque was output last period (nothing before the first)
         self.switches = 0
 
     @property
     def blending(self) -> bool:
-        """True while a blend is in progress or a request waits for the next period."""
-        return self._blend is not None or self._pending is not None
+        """True while a blend is in progress (the old source still runs)."""
+        return self._blend is not None
+
+    @property
+    def pending(self) -> bool:
+        """True while a request waits for the next period."""
+        return self._pending is not None
 
     @property
     def target(self) -> TorqueSource:
@@ -202,30 +209,50 @@ class ModelSwitch:
         self._pending = (source, blend_s)
 
     def finish(self) -> None:
-        """End any blend at once (e.g. the output went to zero: nothing to keep continuous)."""
-        if self._pending is not None:
-            self.source = self._pending[0]
-            self._pending = None
-            self.switches += 1
+        """Mark a period without torque (zero output): end a blend at once.
+
+        There is nothing to keep continuous: a blend in progress ends, and a request pending
+        now or made before the next :meth:`begin_period` switches without a blend, as at the
+        very start.
+        """
         self._old = None
         self._blend = None
+        self._continuous = False
 
-    def torque_nm(self, kinematic_features: np.ndarray) -> np.ndarray:
-        """Return this period's torque (4,), N*m, before the slew stage, for (32,) features."""
+    def begin_period(self) -> TorqueSource:
+        """Start a control period whose torque is output; return the source to run now.
+
+        A pending request is applied here: crossfaded when the previous period had a torque
+        (no :meth:`finish` since), else at once.
+        """
         if self._pending is not None:
-            old = _Mixture(self.source, self._old, self._blend)
-            self.source, blend_s = self._pending
+            source, blend_s = self._pending
             self._pending = None
-            self._old = old
-            self._blend = TorqueBlend(self.period_s, blend_s)
+            if self._continuous and blend_s > 0:
+                self._old = _Mixture(self.source, self._old, self._blend)
+                self._blend = TorqueBlend(self.period_s, blend_s)
+            else:
+                self._old = None
+                self._blend = None
+            self.source = source
             self.switches += 1
-        new_nm = self.source.torque_nm(kinematic_features)
+        self._continuous = True
+        return self.source
+
+    def torque_nm(self, kinematic_features: np.ndarray,
+                  current_nm: np.ndarray | None = None) -> np.ndarray:
+        """Return this period's torque (4,), N*m, before the slew stage, for (32,) features.
+
+        :param current_nm: the running source's torque for these features when the caller
+            has computed it already (the node's fast path); None computes it here.
+        """
+        source = self.begin_period()
+        new_nm = source.torque_nm(kinematic_features) if current_nm is None else current_nm
         if self._blend is None:
             return new_nm
         out = self._blend.step(self._old.torque_nm(kinematic_features), new_nm)
         if self._blend.done:
-            self._old = None
-            self._blend = None
+            self.finish()
         return out
 
 
