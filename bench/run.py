@@ -49,6 +49,11 @@ def _timer():
     return timer_mode.run()
 
 
+def _controller_step():
+    from bench import controller_step
+    return controller_step.run()
+
+
 def _replay():
     from bench import node_latency, replay_rate
     result = replay_rate.run()
@@ -79,6 +84,7 @@ BENCHMARKS = {
     'inference': (_inference, ('inference_us', 'inference_max_abs_diff')),
     'node_latency': (_node_latency, ('node_latency',)),
     'timer': (_timer, ('timer',)),
+    'controller_step': (_controller_step, ('controller_step_us',)),
     'replay_max_rate': (_replay, ('replay_max_rate',)),
     'offline': (_offline, ('offline_samples_per_s', 'paper_study_s')),
     'sim': (_sim, ('sim_real_time_factor',)),

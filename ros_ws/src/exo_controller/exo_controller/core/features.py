@@ -31,7 +31,9 @@ DEFAULT_DELAY_S = 0.025
 MAX_TORQUE_NM = 50.0
 #: Quantities per joint and sample, in feature order.
 QUANTITIES: tuple[tuple[str, str], ...] = (('angle', 'rad'), ('velocity', 'rad/s'))
-N_FEATURES = HISTORY_LEN * N_JOINTS * len(QUANTITIES) + 1
+#: Entries of the kinematic window (all features but the delay parameter).
+N_WINDOW = HISTORY_LEN * N_JOINTS * len(QUANTITIES)
+N_FEATURES = N_WINDOW + 1
 
 #: Plausible ranges (rad, rad/s) per joint: a sample outside is a sensor fault, not gait.
 ANGLE_LIMITS_RAD: dict[str, tuple[float, float]] = {
@@ -41,6 +43,8 @@ ANGLE_LIMITS_RAD: dict[str, tuple[float, float]] = {
 VELOCITY_LIMIT_RAD_S = 40.0
 _ANGLE_LOW = np.array([ANGLE_LIMITS_RAD[j][0] for j in JOINT_NAMES])
 _ANGLE_HIGH = np.array([ANGLE_LIMITS_RAD[j][1] for j in JOINT_NAMES])
+_ANGLE_LOW_0, _ANGLE_LOW_1, _ANGLE_LOW_2, _ANGLE_LOW_3 = _ANGLE_LOW.tolist()
+_ANGLE_HIGH_0, _ANGLE_HIGH_1, _ANGLE_HIGH_2, _ANGLE_HIGH_3 = _ANGLE_HIGH.tolist()
 
 
 @dataclass(frozen=True)
@@ -142,3 +146,42 @@ def sample_in_range(angle_rad: np.ndarray, velocity_rad_s: np.ndarray) -> bool:
     # NaN fails every comparison, +/-Inf fails the bounds: no separate isfinite pass needed
     return bool(((angle >= _ANGLE_LOW) & (angle <= _ANGLE_HIGH)
                  & (np.abs(velocity) <= VELOCITY_LIMIT_RAD_S)).all())
+
+
+def joint_values(values) -> list[float]:
+    """Return one (4,) sample as 4 Python floats (float64 values, bit-exact).
+
+    :param values: a (4,) array or sequence of numbers, joint order :data:`JOINT_NAMES`.
+    :raises ValueError: when it does not hold exactly 4 values.
+    """
+    if type(values) is not np.ndarray or values.dtype != np.float64:
+        values = np.asarray(values, dtype=np.float64)
+    if values.shape != (N_JOINTS,):
+        raise ValueError(f'expected {N_JOINTS} joint values, found shape {values.shape}')
+    return values.tolist()
+
+
+def values_in_range(angle_rad: list[float], velocity_rad_s: list[float]) -> bool:
+    """:func:`sample_in_range` for 4 + 4 Python floats (from :func:`joint_values`).
+
+    Plain comparisons, no numpy call: for one sample this is several times faster, and NaN
+    fails every comparison just as in the array version.
+    """
+    a0, a1, a2, a3 = angle_rad
+    v0, v1, v2, v3 = velocity_rad_s
+    vmax = VELOCITY_LIMIT_RAD_S
+    return (_ANGLE_LOW_0 <= a0 <= _ANGLE_HIGH_0 and _ANGLE_LOW_1 <= a1 <= _ANGLE_HIGH_1
+            and _ANGLE_LOW_2 <= a2 <= _ANGLE_HIGH_2 and _ANGLE_LOW_3 <= a3 <= _ANGLE_HIGH_3
+            and -vmax <= v0 <= vmax and -vmax <= v1 <= vmax and -vmax <= v2 <= vmax
+            and -vmax <= v3 <= vmax)
+
+
+def feature_buffer(delay_s: float) -> np.ndarray:
+    """Return a (33,) float64 input buffer whose delay entry is ``delay_s``, window zero.
+
+    A controller keeps one and refills ``[:32]`` per step
+    (:meth:`~exo_controller.core.history.KinematicsHistory.write_window`): no allocation.
+    """
+    out = np.zeros(N_FEATURES)
+    out[-1] = delay_s
+    return out

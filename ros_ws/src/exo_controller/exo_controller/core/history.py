@@ -22,11 +22,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_controller.core.features import HISTORY_LEN, N_JOINTS, SAMPLE_PERIOD_NS
+from exo_controller.core.features import (HISTORY_LEN, joint_values, N_JOINTS, N_WINDOW,
+                                          SAMPLE_PERIOD_NS)
+
+_PER_SAMPLE = N_WINDOW // HISTORY_LEN
+_NEWEST = N_WINDOW - _PER_SAMPLE  # index of the newest sample's first entry
 
 
 class KinematicsHistory:
     """Resample (angle, velocity) samples onto a 100 Hz grid and keep the last 4.
+
+    The window is one (32,) float64 array in ECN feature order (oldest sample first; per sample
+    joint by joint, angle then velocity), written through a memoryview: a new grid point is a
+    memmove and 8 stores, with no numpy call (for 4 values per joint numpy's per-call overhead
+    is larger than the arithmetic), and :meth:`write_window` is one array copy. The
+    interpolation is the same IEEE-754 double arithmetic numpy does elementwise, so the values
+    are bit-identical to an array version.
 
     :param max_gap_s: longest input gap bridged by interpolation, in s.
     """
@@ -35,13 +46,12 @@ class KinematicsHistory:
         if max_gap_s <= 0:
             raise ValueError(f'max_gap_s must be > 0, found {max_gap_s}')
         self.max_gap_ns = int(round(max_gap_s * 1e9))
-        # rows [0, HISTORY_LEN) hold the window, oldest first; appended by shifting (4 rows)
-        self._angles = np.zeros((HISTORY_LEN, N_JOINTS))
-        self._velocities = np.zeros((HISTORY_LEN, N_JOINTS))
+        self._window = np.zeros(N_WINDOW)
+        self._window_view = memoryview(self._window)
         self._count = 0
         self._last_stamp_ns: int | None = None
-        self._last_angle = np.zeros(N_JOINTS)
-        self._last_velocity = np.zeros(N_JOINTS)
+        self._last_angle: list[float] = [0.0] * N_JOINTS
+        self._last_velocity: list[float] = [0.0] * N_JOINTS
         self._next_grid_ns: int | None = None
         self._newest_grid_ns: int | None = None
         self.dropped_out_of_order = 0
@@ -69,42 +79,51 @@ class KinematicsHistory:
         """Grid time of the newest history entry, ns."""
         return self._newest_grid_ns
 
-    def push(self, stamp_ns: int, angle_rad: np.ndarray, velocity_rad_s: np.ndarray) -> int:
-        """Add one input sample (arrays of shape (4,), joint order JOINT_NAMES).
+    def push(self, stamp_ns: int, angle_rad, velocity_rad_s) -> int:
+        """Add one input sample: (4,) arrays or sequences, joint order JOINT_NAMES.
 
         :returns: number of grid samples appended (0 for an input between grid points), or -1
             for a dropped (out-of-order or repeated) sample.
+        :raises ValueError: a sample that does not have 4 values.
+        """
+        return self.push_values(stamp_ns, joint_values(angle_rad),
+                                joint_values(velocity_rad_s))
+
+    def push_values(self, stamp_ns: int, angle: list[float], velocity: list[float]) -> int:
+        """:meth:`push` for values already converted by :func:`~.features.joint_values`.
+
+        The lists are kept (not copied) until the next sample: do not change them afterwards.
         """
         stamp_ns = int(stamp_ns)
-        angle = np.array(angle_rad, dtype=np.float64)
-        velocity = np.array(velocity_rad_s, dtype=np.float64)
-        if self._last_stamp_ns is not None:
-            step_ns = stamp_ns - self._last_stamp_ns
+        last_ns = self._last_stamp_ns
+        if last_ns is not None:
+            step_ns = stamp_ns - last_ns
             if -self.max_gap_ns <= step_ns <= 0:
                 self.dropped_out_of_order += 1
                 return -1
             if abs(step_ns) > self.max_gap_ns:
                 self.resets += 1
                 self.reset()
-        if self._last_stamp_ns is None:
+                last_ns = None
+        if last_ns is None:
             self._append(stamp_ns, angle, velocity)
             self._next_grid_ns = stamp_ns + SAMPLE_PERIOD_NS
             self._remember(stamp_ns, angle, velocity)
             return 1
         appended = 0
-        t_prev = self._last_stamp_ns
-        span = stamp_ns - t_prev
-        while self._next_grid_ns <= stamp_ns:
-            grid = self._next_grid_ns
+        span = stamp_ns - last_ns
+        grid = self._next_grid_ns
+        while grid <= stamp_ns:
             if grid == stamp_ns:
-                a, v = angle, velocity
+                self._append(grid, angle, velocity)
             else:
-                w = (grid - t_prev) / span
-                a = self._last_angle + w * (angle - self._last_angle)
-                v = self._last_velocity + w * (velocity - self._last_velocity)
-            self._append(grid, a, v)
-            self._next_grid_ns = grid + SAMPLE_PERIOD_NS
+                w = (grid - last_ns) / span
+                la, lv = self._last_angle, self._last_velocity
+                self._append(grid, [p + w * (x - p) for p, x in zip(la, angle)],
+                             [p + w * (x - p) for p, x in zip(lv, velocity)])
+            grid += SAMPLE_PERIOD_NS
             appended += 1
+        self._next_grid_ns = grid
         self._remember(stamp_ns, angle, velocity)
         return appended
 
@@ -112,17 +131,31 @@ class KinematicsHistory:
         """Return (angle, velocity) of shape (4, 4), oldest first. Only valid when ready."""
         if not self.ready:
             raise RuntimeError(f'history holds {self._count} of {HISTORY_LEN} samples')
-        return self._angles.copy(), self._velocities.copy()
+        window = self._window.reshape(HISTORY_LEN, N_JOINTS, 2)
+        return window[:, :, 0].copy(), window[:, :, 1].copy()
 
-    def _append(self, grid_ns: int, angle: np.ndarray, velocity: np.ndarray) -> None:
-        self._angles[:-1] = self._angles[1:]
-        self._velocities[:-1] = self._velocities[1:]
-        self._angles[-1] = angle
-        self._velocities[-1] = velocity
-        self._count = min(self._count + 1, HISTORY_LEN)
+    def write_window(self, out: np.ndarray) -> None:
+        """Copy the 32 history features into ``out[:32]`` (float64, feature order).
+
+        ``out[:32]`` then equals :func:`~.features.build_features` of :meth:`arrays` (bitwise);
+        the caller sets ``out[32]``, the delay parameter. Only valid when ready.
+        """
+        out[:N_WINDOW] = self._window
+
+    def _append(self, grid_ns: int, angle: list[float], velocity: list[float]) -> None:
+        a0, a1, a2, a3 = angle
+        v0, v1, v2, v3 = velocity
+        window = self._window_view
+        window[:_NEWEST] = window[_PER_SAMPLE:]  # memoryview copies overlapping ranges safely
+        window[_NEWEST], window[_NEWEST + 1] = a0, v0
+        window[_NEWEST + 2], window[_NEWEST + 3] = a1, v1
+        window[_NEWEST + 4], window[_NEWEST + 5] = a2, v2
+        window[_NEWEST + 6], window[_NEWEST + 7] = a3, v3
+        if self._count < HISTORY_LEN:
+            self._count += 1
         self._newest_grid_ns = grid_ns
 
-    def _remember(self, stamp_ns: int, angle: np.ndarray, velocity: np.ndarray) -> None:
+    def _remember(self, stamp_ns: int, angle: list[float], velocity: list[float]) -> None:
         self._last_stamp_ns = stamp_ns
         self._last_angle = angle
         self._last_velocity = velocity

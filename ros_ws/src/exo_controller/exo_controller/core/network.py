@@ -3,6 +3,11 @@
 The torch module is used for training and batch inference; :class:`NumpyEcn` evaluates the same
 weights in float64 numpy for single-sample control (no torch dispatch overhead on the hot path).
 Outputs are normalized torques in [-1, 1]; multiply by ``max_torque_nm`` for N*m.
+
+Single-sample control uses :meth:`NumpyEcn.forward_one`: the same numpy operations on the same
+operands as :meth:`NumpyEcn.__call__` (so bit-identical outputs), written into buffers made
+once. Plain Python is no alternative for the layers: a 64 x 64 product is 4096 multiply-adds,
+hundreds of microseconds in the interpreter, and a different summation order than BLAS.
 """
 
 from __future__ import annotations
@@ -69,6 +74,10 @@ class NumpyEcn:
             idx = 2 * k  # Linear layers sit at even positions of the Sequential
             self.weights.append(_to_numpy(state_dict[f'net.{idx}.weight']))
             self.biases.append(_to_numpy(state_dict[f'net.{idx}.bias']))
+        # ``w.T`` views as in __call__: the same BLAS call (transpose flag, strides), same bits
+        layers = [(w.T, b, np.empty(w.shape[0])) for w, b in zip(self.weights, self.biases)]
+        self._hidden_layers = tuple(layers[:-1])
+        self._output_layer = layers[-1]
 
     def __call__(self, features: np.ndarray) -> np.ndarray:
         """Map (33,) or (B, 33) features to (4,) or (B, 4) normalized torques."""
@@ -78,6 +87,24 @@ class NumpyEcn:
             x = x @ w.T + b
             x = np.tanh(x) if k == last else np.maximum(x, 0.0)
         return x
+
+    def forward_one(self, features: np.ndarray) -> np.ndarray:
+        """Map one (33,) float64 feature vector to (4,) normalized torques, allocation-free.
+
+        Bit-identical to :meth:`__call__` on the same vector. The result is a buffer of this
+        object, overwritten by the next call: copy it to keep it.
+        """
+        matmul, add, relu = np.matmul, np.add, np.maximum
+        x = features
+        for w_t, b, out in self._hidden_layers:
+            matmul(x, w_t, out=out)
+            add(out, b, out=out)
+            relu(out, 0.0, out=out)
+            x = out
+        w_t, b, out = self._output_layer
+        matmul(x, w_t, out=out)
+        add(out, b, out=out)
+        return np.tanh(out, out=out)
 
 
 def _to_numpy(value) -> np.ndarray:

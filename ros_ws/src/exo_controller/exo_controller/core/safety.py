@@ -8,6 +8,7 @@ two commands is at most ``slew_rate_nm_s * dt``.
 from __future__ import annotations
 
 from collections import deque
+import math
 
 import numpy as np
 
@@ -16,6 +17,26 @@ def clamp_torque(torque_nm: np.ndarray, max_torque_nm: float) -> np.ndarray:
     """Clamp (..., 4) torques to +/-max_torque_nm; non-finite entries become 0."""
     torque = np.where(np.isfinite(torque_nm), torque_nm, 0.0)
     return np.clip(torque, -max_torque_nm, max_torque_nm)
+
+
+def clamp_torque_values(normalized: list[float], max_torque_nm: float) -> list[float]:
+    """:func:`clamp_torque` of ``normalized * max_torque_nm`` for a few Python floats.
+
+    Bit-identical to the array version (IEEE multiply, then the same comparisons; non-finite
+    becomes +0.0, a -0.0 stays -0.0), without numpy's per-call overhead for 4 values.
+    """
+    low = -max_torque_nm
+    out = []
+    for value in normalized:
+        torque = value * max_torque_nm
+        if not math.isfinite(torque):
+            torque = 0.0
+        elif torque > max_torque_nm:
+            torque = max_torque_nm
+        elif torque < low:
+            torque = low
+        out.append(torque)
+    return out
 
 
 def slew_limit(previous_nm: np.ndarray, target_nm: np.ndarray, dt_s: float,

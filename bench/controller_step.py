@@ -1,0 +1,212 @@
+"""``EcnController.step`` time: hot loop, paced 100 Hz loop, inside ecn_node at 100 Hz; A/B.
+
+Three places, each timed with ``perf_counter_ns`` around ``controller.step`` only:
+
+- ``hot``: a tight in-process loop over normative gait samples (caches warm, the floor);
+- ``paced_100hz``: the same loop sleeping until the next 10 ms tick between steps, so code and
+  data caches go cold as in a real 100 Hz controller, without ROS;
+- ``in_node_100hz``: :mod:`bench.ecn_node_timed` run as a process (the node's own executor) and
+  fed 100 Hz joint_states by a probe: the figure of ``ecn_callback_100hz.controller_step``.
+  Its p50/p99 is the headline ``controller_step_us``.
+
+A/B in one run: the same three measurements with a *baseline* controller, the current package
+with its step modules (:data:`STEP_MODULES`) taken from :data:`BASELINE_COMMIT` (so the node
+shell and executor are the same in A and B), in alternating order over :data:`ROUNDS` rounds.
+Each variant runs in its own process (``python -m bench.controller_step --worker ...``), with
+the baseline package first on ``PYTHONPATH``. Durations of all rounds are pooled per variant
+(after :data:`WARMUP_STEPS` per run); per-round p50s and the 1-minute load average before each
+run are recorded so a busy machine can be told from a slow change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from bench.common import (DomainLease, gait, joint_state_msg, progress, PythonNodeProcess,
+                          REPO_ROOT, ros_env, save_test_model)
+from bench.stats import percentile
+
+BASELINE_COMMIT = '6c1a92f'
+PACKAGE_DIR = REPO_ROOT / 'ros_ws' / 'src' / 'exo_controller' / 'exo_controller'
+STEP_MODULES = ('controller.py', 'features.py', 'history.py', 'network.py', 'safety.py')
+ROUNDS = 2
+HOT_STEPS = 20_000
+PACED_STEPS = 800
+NODE_STEPS = 800
+WARMUP_STEPS = 100
+TARGETS_US = {'in_node_p50': 50.0, 'in_node_p99': 150.0, 'hot_p50': 15.0}
+
+
+def baseline_package(dest: Path, commit: str = BASELINE_COMMIT) -> Path:
+    """Write the current exo_controller package with the step modules of ``commit``.
+
+    :returns: the folder to put first on ``PYTHONPATH`` (holds ``exo_controller/``).
+    :raises subprocess.CalledProcessError: ``commit`` or a module unknown to git.
+    """
+    target = dest / 'exo_controller'
+    shutil.copytree(PACKAGE_DIR, target, ignore=shutil.ignore_patterns('__pycache__'))
+    for name in STEP_MODULES:
+        rel = (PACKAGE_DIR / 'core' / name).relative_to(REPO_ROOT)
+        text = subprocess.run(['git', 'show', f'{commit}:{rel}'], cwd=REPO_ROOT, check=True,
+                              capture_output=True, text=True).stdout
+        (target / 'core' / name).write_text(text)
+    return dest
+
+
+def _env(pythonpath_first: Path | None, base: dict | None = None) -> dict:
+    env = dict(os.environ if base is None else base)
+    if pythonpath_first is not None:
+        env['PYTHONPATH'] = os.pathsep.join(
+            [str(pythonpath_first)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep)
+                                       if p])
+    return env
+
+
+def loop_durations_ns(mode: str, steps: int) -> list[int]:
+    """Time ``steps`` controller steps in this process (``mode``: hot or paced_100hz)."""
+    import numpy as np
+    from exo_controller.core.controller import ControllerConfig, EcnController, JointSample
+    from exo_controller.core.network import make_network, NumpyEcn
+    controller = EcnController(NumpyEcn(make_network(11).state_dict()), ControllerConfig())
+    angle, velocity = gait(steps)
+    samples = [JointSample(10_000_000_000 + k * 10_000_000, np.array(angle[k]),
+                           np.array(velocity[k])) for k in range(steps)]
+    clock = time.perf_counter_ns
+    durations = []
+    next_tick = clock()
+    for sample in samples:
+        if mode == 'paced_100hz':
+            next_tick += 10_000_000
+            pause_ns = next_tick - clock()
+            if pause_ns > 0:
+                time.sleep(pause_ns / 1e9)
+        t0 = clock()
+        controller.step(sample, sample.stamp_ns)
+        durations.append(clock() - t0)
+    return durations
+
+
+def _loop_in_process(mode: str, steps: int, pythonpath_first: Path | None) -> list[int]:
+    argv = [sys.executable, '-m', 'bench.controller_step', '--worker', mode, '--steps',
+            str(steps)]
+    done = subprocess.run(argv, cwd=REPO_ROOT, env=_env(pythonpath_first), check=True,
+                          capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def node_durations_ns(steps: int, pythonpath_first: Path | None, tmp: Path) -> list[int]:
+    """``controller.step`` durations inside :mod:`bench.ecn_node_timed`, fed at 100 Hz."""
+    import rclpy
+    from bench.node_latency import RoundTripProbe
+    from exo_controller.core.features import JOINT_NAMES
+    lease = DomainLease()
+    model = tmp / 'ecn_bench'
+    if not model.exists():
+        save_test_model(model)
+    out = tmp / f'timings_{time.monotonic_ns()}.json'
+    node = PythonNodeProcess('bench.ecn_node_timed',
+                             env=_env(pythonpath_first, ros_env(lease.domain_id)),
+                             log_path=tmp / 'ecn_node_timed.log',
+                             params={'model': str(model), 'trigger': 'message',
+                                     'timings_out': str(out)},
+                             extra_args=['-r', '__ns:=/ecn'])
+    rclpy.init(domain_id=lease.domain_id)
+    probe = None
+    try:
+        probe = RoundTripProbe(('ecn',))
+        probe.wait_matched()
+        probe.handshake(JOINT_NAMES)
+        angle, velocity = gait(steps)
+        next_tick = time.perf_counter_ns()
+        for k in range(steps):
+            probe.spin_until(next_tick)
+            probe.pubs['ecn'].publish(joint_state_msg(10_000_000_000 + k * 10_000_000,
+                                                      JOINT_NAMES, angle[k], velocity[k]))
+            next_tick += 10_000_000
+        probe.spin(0.3)
+    finally:
+        if probe is not None:
+            probe.close()
+        rclpy.try_shutdown()
+        node.stop(signal.SIGINT)
+        lease.release()
+    return json.loads(out.read_text())['controller_step'][-steps:]
+
+
+def _summary(durations_ns: list[int]) -> dict:
+    us = [d / 1e3 for d in durations_ns]
+    return {'p50': round(percentile(us, 50), 1), 'p99': round(percentile(us, 99), 1),
+            'n': len(us)}
+
+
+def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PACED_STEPS,
+        node_steps: int = NODE_STEPS, baseline_commit: str = BASELINE_COMMIT) -> dict:
+    """A/B the step in three places; returns ``controller_step_us`` and its detail."""
+    tmp = Path(tempfile.mkdtemp(prefix='bench_controller_step_'))
+    variants = {'baseline': baseline_package(tmp / 'baseline', baseline_commit),
+                'current': None}
+    places = ('hot', 'paced_100hz', 'in_node_100hz')
+    pooled = {v: {p: [] for p in places} for v in variants}
+    per_round = {v: {p: [] for p in places} for v in variants}
+    loads = []
+    for r in range(rounds):
+        order = list(variants) if r % 2 == 0 else list(reversed(variants))
+        for variant in order:
+            path = variants[variant]
+            for place in places:
+                loads.append(round(os.getloadavg()[0], 2))
+                if place == 'in_node_100hz':
+                    values = node_durations_ns(node_steps, path, tmp)
+                else:
+                    steps = hot_steps if place == 'hot' else paced_steps
+                    values = _loop_in_process(place, steps, path)
+                values = values[WARMUP_STEPS:]
+                pooled[variant][place] += values
+                per_round[variant][place].append(_summary(values)['p50'])
+                progress(f'controller_step round {r + 1}/{rounds} {variant} {place}: '
+                         f"p50 {_summary(values)['p50']} us, p99 {_summary(values)['p99']} us")
+    detail = {v: {p: {**_summary(pooled[v][p]), 'p50_per_round': per_round[v][p]}
+                  for p in places} for v in variants}
+    current = detail['current']
+    shutil.rmtree(tmp, ignore_errors=True)
+    return {
+        'controller_step_us': {'p50': current['in_node_100hz']['p50'],
+                               'p99': current['in_node_100hz']['p99']},
+        'controller_step_detail': {
+            **detail,
+            'baseline_commit': baseline_commit,
+            'baseline_modules': list(STEP_MODULES),
+            'rounds': rounds,
+            'load_average_1m_per_run': loads,
+            'targets_us': TARGETS_US,
+            'note': 'us per EcnController.step; pooled over rounds after '
+                    f'{WARMUP_STEPS} warm-up steps per run; A/B alternating, one process each',
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``--worker MODE``: print one JSON list of durations (ns); else run the A/B."""
+    parser = argparse.ArgumentParser(prog='python -m bench.controller_step')
+    parser.add_argument('--worker', choices=('hot', 'paced_100hz'))
+    parser.add_argument('--steps', type=int, default=HOT_STEPS)
+    parser.add_argument('--rounds', type=int, default=ROUNDS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        print(json.dumps(loop_durations_ns(args.worker, args.steps)))
+        return 0
+    print(json.dumps(run(rounds=args.rounds), indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
