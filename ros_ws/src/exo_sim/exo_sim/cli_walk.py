@@ -26,6 +26,11 @@ def add_parser(sub) -> None:
                    help='also write <out>/bag (rosbag2 MCAP of the run)')
     p.add_argument('--no-speed-regulation', action='store_true',
                    help='give the policy the commanded speed unchanged (no outer speed loop)')
+    p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
+                   help='human model: planar (torque-driven, trained policy; default) or '
+                   'myoleg (myo-sim 80-muscle legs, reference-tracking controller + MCN)')
+    p.add_argument('--mcn', default=None,
+                   help='MyoLeg MCN folder for --human myoleg (default models/mcn_myoleg)')
     p.add_argument('--out', required=True, help='output folder')
     p.set_defaults(func=run)
     t = sub.add_parser('walk-table', help='walk every body x speed x slope of the issue table')
@@ -104,11 +109,11 @@ def run(args) -> int:
         config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
                             mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
                             speed_regulation=not args.no_speed_regulation)
-        policy = resolve_policy(args.policy)
+        policy = resolve_policy(args.policy) if args.human == 'planar' else None
     except ExoSimError as err:
         print(f'exo-sim walk: {err}', file=sys.stderr)
         return 2
-    if policy is None:
+    if policy is None and args.human == 'planar':
         print('exo-sim walk: no human policy (reference PD only); the human will fall soon',
               file=sys.stderr)
 
@@ -117,8 +122,14 @@ def run(args) -> int:
 
     from exo_controller.core.errors import ExoControllerError
     try:
-        result = run_walk(config, args.duration, policy=policy, ecn=args.ecn,
-                          progress=progress)
+        if args.human == 'myoleg':
+            result = _run_myoleg(config, args, progress)
+        else:
+            result = run_walk(config, args.duration, policy=policy, ecn=args.ecn,
+                              progress=progress)
+    except ExoSimError as err:
+        print(f'\nexo-sim walk: {err}', file=sys.stderr)
+        return 2
     except ExoControllerError as err:
         print(f'exo-sim walk: cannot load ECN {args.ecn!r}: {err}', file=sys.stderr)
         return 2
@@ -152,3 +163,18 @@ def run(args) -> int:
           f'{s["mean_speed_mps"]:.3f} m/s (cmd {s["commanded_speed_mps"]}), slope '
           f'{s["slope_deg"]} deg, rtf {s["real_time_factor"]}x -> {out / "summary.json"}')
     return 0
+
+
+def _run_myoleg(config, args, progress):
+    """Walk the MyoLeg human (reference-tracking controller, MCN); see core/mcn/myoleg_walk."""
+    from exo_sim.core.errors import ExoSimError
+    from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
+    from exo_sim.core.mcn.myoleg_walk import run_myoleg_walk
+    folder = Path(args.mcn) if args.mcn else default_myoleg_mcn_dir()
+    if not folder.is_dir():
+        raise ExoSimError(f'--human myoleg needs a MyoLeg MCN folder; {folder} does not exist '
+                          '(give --mcn)')
+    print('exo-sim walk: MyoLeg human with a reference-tracking controller (no trained HCN '
+          'yet); it falls within about a second', file=sys.stderr)
+    return run_myoleg_walk(config, args.duration, mcn=load_myoleg_mcn(folder), ecn=args.ecn,
+                           progress=progress)

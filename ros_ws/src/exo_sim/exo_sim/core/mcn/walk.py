@@ -229,6 +229,7 @@ def run_mcn_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | 
     summary = walk_summary(runner, records, wall, duration_s=duration_s, policy=policy,
                            ecn_info=ecn_info, extra={
                                'model': 'musculoskeletal (MuJoCo muscles, MCN)',
+                               'muscle_count': len(MUSCLE_NAMES),
                                'mcn': mcn.card.get('path'),
                                'activation_dynamics': muscle_options.activation_dynamics,
                                'activation_compensation': (

@@ -428,13 +428,15 @@ class MyoLegModel:
         """Return the (2,) normal ground force on the left and right foot geoms, N."""
         res = np.zeros(2) if out is None else out
         res[:] = 0.0
+        if d.ncon == 0:
+            return res
+        geoms = d.contact.geom  # (ncon, 2)
         f6 = np.zeros(6)
-        for i in range(d.ncon):
-            con = d.contact[i]
-            for side in (0, 1):
-                if con.geom1 in self.foot_geoms[side] or con.geom2 in self.foot_geoms[side]:
-                    mujoco.mj_contactForce(self.model, d, i, f6)
-                    res[side] += f6[0]
+        for side in (0, 1):
+            hit = np.isin(geoms, self.foot_geoms[side]).any(axis=1)
+            for i in np.flatnonzero(hit):
+                mujoco.mj_contactForce(self.model, d, int(i), f6)
+                res[side] += f6[0]
         return res
 
 

@@ -113,6 +113,9 @@ def walk_summary(runner: SimRunner, records: list[StepRecord], wall_s: float, *,
                'speed_input_mean_mps': (round(float(np.mean(inputs)), 4) if inputs
                                         else config.speed_mps),
                'policy': (policy.card.get('path') if policy is not None else None),
+               # the torque-driven planar human; a muscle model's extra overrides these
+               'human_model': 'planar', 'muscle_count': 0,
+               'effort': {'activation_sq_mean': None},
                **(extra or {}),
                'stride_period_reference_s': round(gait.stride_period_s, 4),
                'wall_time_s': round(wall_s, 3)})

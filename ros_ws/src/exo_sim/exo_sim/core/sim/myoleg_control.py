@@ -1,0 +1,150 @@
+"""Reference-tracking human controller for the MyoLeg human (not a trained HCN).
+
+No PPO-trained human control network exists for MyoLeg yet. This controller stands in for it:
+it gives the desired biological leg torques (N*m, LEG_JOINTS order, flexion positive) that the
+MCN turns into muscle activations, from
+
+* the reference gait of :mod:`exo_sim.core.sim.reference` (Schwartz 2008 angles time-scaled to
+  the commanded speed; phase from a clock, 0 = right heel strike), tracked by a joint PD with
+  the planar model's gains (``model_builder.KP_PER_KG`` / ``KD_PER_KG`` x mass) plus the
+  reference moments x mass as feed-forward (``feedforward`` weight);
+* trunk balance as in SIMBICON (Yin et al. 2007): the pelvis pitch (forward lean positive) and
+  its rate are corrected by an extra hip torque on the loaded leg(s),
+  ``-(kp_trunk pitch + kd_trunk pitch_rate)``, shared by their normal ground forces (a hip
+  flexion torque pitches the pelvis forward in reaction);
+* foot placement as in SIMBICON: the swing hip's target is moved by
+  ``c_v (v - v_cmd)`` (rad per m/s), stepping further forward when too fast.
+
+Pure numpy; the state comes from :class:`~exo_sim.core.sim.myoleg.MyoLegModel`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from exo_sim.core.sim.model_builder import joint_kind, KD_PER_KG, KP_PER_KG, LEG_JOINTS
+from exo_sim.core.sim.reference import ReferenceGait
+
+_HIPS = np.array([LEG_JOINTS.index('hip_flexion_l'), LEG_JOINTS.index('hip_flexion_r')])
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    """Gains of :class:`ReferenceTrackingController`.
+
+    :param kp_scale, kd_scale: multipliers of the planar model's joint PD gains per kg.
+    :param feedforward: weight of the reference moment x mass (0 = PD only).
+    :param kp_trunk_nm_rad_kg, kd_trunk_nms_rad_kg: trunk pitch PD per kg body mass.
+    :param foot_placement_rad_per_mps: ``c_v`` of the swing-hip target.
+    :param contact_n: a foot is loaded above this normal force, N.
+    :param simbicon_stance: the loaded hips give only the trunk torque minus the swing hip's
+        torque (SIMBICON) instead of tracking the reference plus the trunk torque.
+    """
+
+    kp_scale: float = 1.0
+    kd_scale: float = 1.0
+    feedforward: float = 1.0
+    kp_trunk_nm_rad_kg: float = 10.0
+    kd_trunk_nms_rad_kg: float = 1.0
+    foot_placement_rad_per_mps: float = 0.3
+    contact_n: float = 20.0
+    simbicon_stance: bool = True
+
+
+class ReferenceTrackingController:
+    """Desired leg torques from the reference gait, trunk balance and foot placement.
+
+    :param gait: reference gait of the commanded speed and the body's leg length.
+    :param mass_kg: body mass (gains and feed-forward scale with it).
+    """
+
+    def __init__(self, gait: ReferenceGait, mass_kg: float,
+                 gains: TrackingGains = TrackingGains()) -> None:
+        self.gait = gait
+        self.mass_kg = mass_kg
+        self.gains = gains
+        self.kp = np.array([KP_PER_KG[joint_kind(j)] for j in LEG_JOINTS]) * mass_kg \
+            * gains.kp_scale
+        self.kd = np.array([KD_PER_KG[joint_kind(j)] for j in LEG_JOINTS]) * mass_kg \
+            * gains.kd_scale
+        self._moments = _moment_curves(gait)
+        self._share = np.zeros(2)
+        self._trunk_nm = 0.0
+
+    def phase(self, time_s: float) -> float:
+        """Gait phase in cycles since the start (0 = right heel strike)."""
+        return time_s / self.gait.stride_period_s
+
+    def torque_bias(self, time_s: float, pitch_rad: float, pitch_rate_rad_s: float,
+                    forward_speed_mps: float, foot_force_n: np.ndarray) -> np.ndarray:
+        """Return the state-independent part of the desired torque (6,), N*m.
+
+        The desired torque at joint state (q, qd) is ``bias - kp q - kd qd``
+        (:meth:`desired_torque`); the bias holds the reference, feed-forward, trunk balance
+        and foot placement, evaluated once per control step.
+
+        :param pitch_rad, pitch_rate_rad_s: pelvis forward lean and its rate.
+        :param forward_speed_mps: pelvis forward speed.
+        :param foot_force_n: (2,) left, right normal ground force, N.
+        """
+        g = self.gains
+        phase = self.phase(time_s)
+        q_ref, qd_ref = self.gait.joint_targets(phase)
+        # the reference hip is the thigh relative to an upright trunk; the hip joint is
+        # relative to the pelvis, which leans forward by pitch: the swing thigh keeps its
+        # angle in the world (add the lean), the stance hip balances the trunk instead
+        q_ref = q_ref.copy()
+        stance = self.gait.in_stance(phase)
+        swing_shift = g.foot_placement_rad_per_mps * (forward_speed_mps - self.gait.speed_mps)
+        q_ref[_HIPS[~stance]] += pitch_rad + swing_shift
+        bias = self.kp * q_ref + self.kd * qd_ref
+        bias += g.feedforward * self.mass_kg * _moments_at(self._moments, phase)
+        force = np.asarray(foot_force_n, dtype=float)
+        loaded = force > g.contact_n
+        self._share = np.zeros(2)
+        self._trunk_nm = 0.0
+        if loaded.any():
+            share = np.where(loaded, force, 0.0)
+            self._share = share / share.sum()
+            self._trunk_nm = -(g.kp_trunk_nm_rad_kg * pitch_rad + g.kd_trunk_nms_rad_kg
+                               * pitch_rate_rad_s) * self.mass_kg
+            if not g.simbicon_stance:
+                bias[_HIPS] += self._trunk_nm * self._share
+        return bias
+
+    def desired_torque(self, bias_nm: np.ndarray, angles_rad: np.ndarray,
+                       velocities_rad_s: np.ndarray) -> np.ndarray:
+        """Return the desired biological torques (6,), N*m, LEG_JOINTS order.
+
+        :param bias_nm: :meth:`torque_bias` of this control step.
+        :param angles_rad, velocities_rad_s: (6,) leg joint state (hip relative to the pelvis).
+        """
+        tau = bias_nm - self.kp * angles_rad - self.kd * velocities_rad_s
+        if self.gains.simbicon_stance and self._share.any():
+            # SIMBICON: the loaded hips give the trunk torque minus the swing hip's reaction
+            swing = self._share == 0.0
+            tau[_HIPS] = self._share * (self._trunk_nm - tau[_HIPS][swing].sum())
+        return tau
+
+
+def _moment_curves(gait: ReferenceGait, n: int = 200) -> np.ndarray:
+    """(3, n) right-leg hip, knee, ankle reference moments, N*m/kg, phases k / n."""
+    p = gait.profiles(n + 1)
+    return np.stack([p[f'{k}_moment_nm_kg'][:n] for k in ('hip', 'knee', 'ankle')])
+
+
+def _moments_at(curves: np.ndarray, phase: float) -> np.ndarray:
+    """(6,) LEG_JOINTS order reference moments at ``phase`` (left leg half a cycle later)."""
+    n = curves.shape[1]
+    out = np.empty(6)
+    for side, ph in ((0, phase + 0.5), (1, phase)):
+        x = (ph % 1.0) * n
+        i = int(x) % n
+        f = x - int(x)
+        out[side::2] = (1 - f) * curves[:, i] + f * curves[:, (i + 1) % n]
+    return out
+
+
+__all__ = ['ReferenceTrackingController', 'TrackingGains']

@@ -1,0 +1,59 @@
+"""``exo-sim walk --human myoleg``: a short smoke walk, its summary fields, the planar default."""
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip('myo_sim')
+
+from exo_sim import cli_walk  # noqa: E402
+from exo_sim.core.walk.runner import WalkConfig  # noqa: E402
+from exo_sim.core.walk.walk import run_walk  # noqa: E402
+
+MCN = Path(__file__).resolve().parents[2] / 'models' / 'mcn_myoleg'
+
+
+def _run(argv):
+    parser = argparse.ArgumentParser(prog='exo-sim')
+    cli_walk.add_parser(parser.add_subparsers(dest='command', required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+@pytest.mark.skipif(not (MCN / 'model_card.json').is_file(), reason='no MyoLeg MCN')
+def test_myoleg_walk_smoke_writes_the_muscle_fields(tmp_path):
+    out = tmp_path / 'walk'
+    assert _run(['walk', '--human', 'myoleg', '--speed', '1.2', '--duration', '0.3',
+                 '--out', str(out)]) == 0
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['human_model'] == 'myoleg' and s['muscle_count'] == 80
+    assert 0.0 < s['effort']['activation_sq_mean'] < 80.0
+    assert s['time_walked_s'] == pytest.approx(0.3) and not s['fell']
+    for key in ('mean_speed_mps', 'moments', 'real_time_factor', 'commanded_speed_mps'):
+        assert key in s
+    assert set(s['muscle']['tracking_rms_nm']) == {
+        'hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_r', 'ankle_dorsi_l',
+        'ankle_dorsi_r'}
+    assert s['moments']['knee_r']['bio_rms_nm'] > 1.0  # the muscles carry the body
+    with open(out / 'timeseries.csv') as f:
+        rows = list(csv.reader(f))
+    assert len(rows) == 31 and rows[0][0] == 'time_s'
+    # the pelvis moves forward at about the commanded speed in the first 0.3 s
+    assert 0.8 < s['mean_speed_mps'] < 1.6
+
+
+def test_myoleg_walk_without_an_mcn_folder_is_a_clear_error(tmp_path, capsys):
+    assert _run(['walk', '--human', 'myoleg', '--speed', '1.2', '--duration', '0.1',
+                 '--mcn', str(tmp_path / 'none'), '--out', str(tmp_path / 'o')]) == 2
+    assert 'MyoLeg MCN folder' in capsys.readouterr().err
+
+
+def test_planar_walk_reports_the_planar_human():
+    s = run_walk(WalkConfig(), 0.05, policy=None).summary
+    assert s['human_model'] == 'planar' and s['muscle_count'] == 0
+    assert s['effort'] == {'activation_sq_mean': None}
+    assert np.isfinite(s['time_walked_s'])
