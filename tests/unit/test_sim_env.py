@@ -112,9 +112,9 @@ def test_reward_versions_speed_term_uses_the_stride_average():
     assert info_new['reward_terms']['speed'] == pytest.approx(
         np.exp(-25 * (new.stride_speed_mps - 1.2) ** 2))
     assert info_old['reward_terms']['speed'] == pytest.approx(np.exp(-4 * (vx - 1.2) ** 2))
-    from exo_sim.core.hcn.env import REWARD_VERSIONS
-    for weights in REWARD_VERSIONS.values():
-        assert sum(weights.values()) == pytest.approx(1.0)
+    from exo_sim.core.hcn.reward import REWARD_VERSIONS
+    for spec in REWARD_VERSIONS.values():
+        assert sum(w for _, w in spec.weights) == pytest.approx(1.0)
     with pytest.raises(ConfigError, match='reward_version'):
         ExoWalkEnv(reward_version=9)
 
@@ -138,7 +138,7 @@ def test_version_5_imitates_moments_on_level_and_gentle_slopes_only():
             assert terms['moment'] == 1.0
         else:
             assert terms['moment'] < 1.0
-        weights = env.reward_weights
+        weights = dict(env.reward_spec.weights)
         assert weights['moment'] == 0.25 and weights['effort'] == 0.0
         assert reward == pytest.approx(sum(weights[k] * v for k, v in terms.items()))
 

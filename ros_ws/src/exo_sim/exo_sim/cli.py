@@ -32,7 +32,7 @@ def _add_train(sub) -> None:
     p.add_argument('--learning-rate', type=float, default=3e-4,
                    help='Adam step size (also applied to a resumed run)')
     p.add_argument('--reward-version', type=int, default=None,
-                   help='reward of env.REWARD_VERSIONS (default: env.REWARD_VERSION, 3)')
+                   help='reward of hcn.reward.REWARD_VERSIONS (default: REWARD_VERSION, 3)')
     p.add_argument('--speed-regulation', action='store_true',
                    help='train with the outer speed loop (speed_regulator.py) in the '
                         'environment: the policy\'s speed input follows the measured speed')
@@ -69,7 +69,7 @@ def _run_train(args) -> int:
     # training cleanly: the final checkpoint and export are written in train()'s finally.
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    from exo_sim.core.hcn.env import REWARD_VERSION
+    from exo_sim.core.hcn.reward import REWARD_VERSION
     out = args.out or default_out_dir()
     version = args.reward_version or REWARD_VERSION
     common = {'out_dir': out, 'seed': args.seed, 'resume': args.resume,

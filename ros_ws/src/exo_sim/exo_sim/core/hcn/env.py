@@ -24,29 +24,13 @@ Action (6, in [-1, 1]): residual PD targets on the reference pose, joint order a
 ``target = q_ref(phase) + ACTION_SCALE_RAD * action``, ACTION_SCALE_RAD = 0.5 (hips, knees),
 0.4 (ankles). The reference phase advances with time at the speed's stride period.
 
-Reward per step (weights sum to 1; every term in [0, 1], so staying alive pays):
-0.30 pose imitation ``exp(-2 * sum (q - q_ref)^2)``; 0.05 velocity imitation
-``exp(-0.1 * sum (qd - qd_ref)^2)``; 0.20 forward speed ``exp(-25 * (v_avg - v_cmd)^2)`` on the
-stride-averaged speed ``v_avg`` (exponential average of the pelvis forward velocity with a time
-constant of one stride period, started at ``v_cmd``); 0.10 trunk posture
-``exp(-10 (pitch - pitch_ref)^2)``, ``pitch_ref = UPHILL_LEAN * max(slope, 0)`` (a forward lean
-uphill); 0.10 foot contact pattern (fraction of the two feet whose
-contact state equals the reference stance/swing, stance = first 60 % of each leg's cycle); 0.05
-ground reaction force realism ``exp(-4 * max(0, GRF_total / body weight - 1.3)^2)`` (no impact
-spikes) times 1 if any foot carries load; 0.05 effort ``exp(-0.05 * sum (tau_bio / mass)^2)``;
-0.15 moment imitation ``exp(-sum over hips, knees (tau_bio / mass - M_ref(phase))^2)``
-(Schwartz moments, N*m/kg).
-
-Reward history of the shipped policy (``REWARD_VERSIONS``): version 1 (to 4.3 M steps) pose
-0.40, contact 0.15, no moment term, instantaneous speed ``exp(-4 (v_x - v_cmd)^2)``, upright
-``exp(-10 pitch^2)``; version 2 (4.3-6.36 M) added the moment term 0.10 (pose 0.35, contact
-0.10); version 3 (from 6.36 M) is the one above; version 4 has version 3's speed and posture
-terms with version 2's weights (pose 0.35, moment 0.10); version 5 has version 3's terms with
-moment imitation 0.25, pose 0.25 and no effort term, and on slopes steeper than 5 deg the moment
-term is held at 1 (the Schwartz moments are level-ground moments, no target there); version 6
-has version 3's weights, version 5's slope rule and the moment term ``exp(-4 * sum ...)`` (4x
-sharper: at a typical 0.3 N*m/kg error per joint version 3's term is still 0.70).
-``ExoWalkEnv(reward_version=...)`` selects one.
+Reward per step: the weighted terms of the reward version's frozen
+:class:`~exo_sim.core.hcn.reward.RewardSpec` (terms, weights and every version in
+:mod:`exo_sim.core.hcn.reward`; ``ExoWalkEnv(reward_version=...)`` selects one, default 3).
+The environment computes the terms the spec names from the step: the stride-averaged speed is an
+exponential average of the pelvis forward velocity with a time constant of one stride period,
+started at the commanded speed; stance is the first 60 % of each leg's reference cycle; the
+reference moments are Schwartz 2008's, N*m/kg.
 
 Speed loop (``speed_regulator``, off by default): the outer PI loop of
 :mod:`exo_sim.core.sim.speed_regulator` sets the speed input (obs 19, and the reference gait's
@@ -73,8 +57,9 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from exo_sim.core.sim.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
 from exo_sim.core.errors import ConfigError
+from exo_sim.core.hcn.reward import REWARD_VERSION, reward_spec, RewardSpec
+from exo_sim.core.sim.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
 from exo_sim.core.sim.reference import ReferenceGait, ReferenceLibrary
 from exo_sim.core.sim.simulator import HumanSim, SimConfig, StepInfo
 from exo_sim.core.sim.speed_regulator import SpeedRegulator, SpeedRegulatorConfig
@@ -94,32 +79,7 @@ ASSIST_MAX_FORCE_PER_KG = 3.0
 ASSIST_MAX_TORQUE_PER_KG = 3.0
 FALL_HEIGHT_FRACTION = 0.7
 FALL_PITCH_RAD = 0.7
-REWARD_VERSIONS = {
-    1: {'pose': 0.40, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.15,
-        'grf': 0.05, 'effort': 0.05, 'moment': 0.0},
-    2: {'pose': 0.35, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
-        'grf': 0.05, 'effort': 0.05, 'moment': 0.10},
-    3: {'pose': 0.30, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
-        'grf': 0.05, 'effort': 0.05, 'moment': 0.15},
-    # version 3's speed and posture terms with version 2's weights (pose 0.35, moment 0.10)
-    4: {'pose': 0.35, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
-        'grf': 0.05, 'effort': 0.05, 'moment': 0.10},
-    # version 3's terms, moment imitation 0.25 (pose 0.25, no effort term), and no moment
-    # imitation on slopes steeper than MOMENT_IMITATION_MAX_SLOPE_DEG (Schwartz is level ground)
-    5: {'pose': 0.25, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
-        'grf': 0.05, 'effort': 0.0, 'moment': 0.25},
-    # version 3's weights, a 4x sharper moment imitation exponent (MOMENT_SHARPNESS) and, as
-    # in version 5, no moment target on slopes steeper than MOMENT_IMITATION_MAX_SLOPE_DEG
-    6: {'pose': 0.30, 'velocity': 0.05, 'speed': 0.20, 'upright': 0.10, 'contact': 0.10,
-        'grf': 0.05, 'effort': 0.05, 'moment': 0.15},
-}
-#: Versions >= 5 imitate the (level-ground) reference moments only up to this |slope|, deg.
-MOMENT_IMITATION_MAX_SLOPE_DEG = 5.0
-#: Exponent scale k of the moment term ``exp(-k * sum err^2)`` (err in N*m/kg) per version.
-MOMENT_SHARPNESS = {6: 4.0}
-REWARD_VERSION = 3
 SLOW_BAND_MPS = 0.3
-UPHILL_LEAN = 0.5  # trunk pitch reference per rad of incline (version 3)
 
 
 @dataclass(frozen=True)
@@ -175,7 +135,8 @@ class ExoWalkEnv(gym.Env):
     :param assist_scale: pelvis support force scale in [0, 1] (curriculum; 0 = none).
     :param sim_config: base simulation settings (body and slope are overwritten per episode).
     :param random_phase_init: reference-state initialization at a random phase (else phase 0).
-    :param reward_version: key of REWARD_VERSIONS.
+    :param reward_version: a version of :data:`~exo_sim.core.hcn.reward.REWARD_VERSIONS`; its
+        spec is :attr:`reward_spec`.
     :param sim_factory: builds the simulator for a body/slope config (default
         :class:`HumanSim`; the musculoskeletal tier passes its muscle simulator).
     :param speed_regulator: None = the speed input (obs 19) is the commanded speed; else a
@@ -195,12 +156,9 @@ class ExoWalkEnv(gym.Env):
         super().__init__()
         self.speed_regulator_config = speed_regulator
         self.regulator: SpeedRegulator | None = None
-        if reward_version not in REWARD_VERSIONS:
-            raise ConfigError(f'reward_version must be one of {sorted(REWARD_VERSIONS)}, '
-                              f'got {reward_version}')
+        self.reward_spec: RewardSpec = reward_spec(reward_version)
         self.sim_factory = sim_factory
         self.reward_version = reward_version
-        self.reward_weights = REWARD_VERSIONS[reward_version]
         self.ranges = ranges
         self.max_episode_steps = max_episode_steps
         self.assist_scale = assist_scale
@@ -355,12 +313,10 @@ class ExoWalkEnv(gym.Env):
         stance = self.gait.in_stance(self.phase)
         loaded = self._contact > 0.5
         grf_bw = float(step.grf_n.sum()) / (mass * 9.81)
-        if self.reward_version >= 3:
-            speed = math.exp(-25.0 * (self.stride_speed_mps - self.command_mps) ** 2)
-            pitch_ref = UPHILL_LEAN * max(math.radians(self.slope_deg), 0.0)
-        else:
-            speed = math.exp(-4.0 * (vx - self.command_mps) ** 2)
-            pitch_ref = 0.0
+        spec = self.reward_spec
+        v_mps = self.stride_speed_mps if spec.speed_from_stride_average else vx
+        speed = math.exp(-spec.speed_sharpness * (v_mps - self.command_mps) ** 2)
+        pitch_ref = spec.uphill_lean * max(math.radians(self.slope_deg), 0.0)
         terms = {
             'pose': math.exp(-2.0 * float(np.sum((q - q_ref) ** 2))),
             'velocity': math.exp(-0.1 * float(np.sum((qd - qd_ref) ** 2))),
@@ -369,9 +325,8 @@ class ExoWalkEnv(gym.Env):
             'contact': float(np.mean(stance == loaded)),
             'grf': (math.exp(-4.0 * max(0.0, grf_bw - 1.3) ** 2) if loaded.any() else 0.0),
             'effort': math.exp(-0.05 * float(np.sum((step.bio_nm / mass) ** 2))),
-            'moment': math.exp(-MOMENT_SHARPNESS.get(self.reward_version, 1.0) * float(np.sum(
-                (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2))),
+            'moment': (math.exp(-spec.moment_sharpness * float(np.sum(
+                (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2)))
+                if spec.moment_imitated(self.slope_deg) else 1.0),
         }
-        if self.reward_version >= 5 and abs(self.slope_deg) > MOMENT_IMITATION_MAX_SLOPE_DEG:
-            terms['moment'] = 1.0  # no level-ground moment target on steep slopes
-        return sum(self.reward_weights[k] * v for k, v in terms.items()), terms
+        return spec.total(terms), terms

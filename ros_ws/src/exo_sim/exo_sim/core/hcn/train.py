@@ -47,7 +47,8 @@ import time
 
 import numpy as np
 
-from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, REWARD_VERSION, TaskRanges
+from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, TaskRanges
+from exo_sim.core.hcn.reward import REWARD_VERSION
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.workers import check_ray_address, check_workers
 from exo_sim.core.hcn.policy import save_policy, WalkPolicy

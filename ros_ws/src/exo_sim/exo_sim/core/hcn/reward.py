@@ -1,0 +1,127 @@
+"""Reward of the walking environment: one frozen :class:`RewardSpec` per reward version.
+
+Every term lies in [0, 1] and the weights of a version sum to 1, so staying alive pays. The
+terms (``TERMS`` order; q, qd joint angles and velocities, ``_ref`` the reference gait at the
+current phase, v_cmd the episode's commanded speed, tau_bio the biological joint torques):
+
+- pose: ``exp(-2 * sum (q - q_ref)^2)``;
+- velocity: ``exp(-0.1 * sum (qd - qd_ref)^2)``;
+- speed: ``exp(-k_v * (v - v_cmd)^2)``, v = the pelvis forward velocity or its stride average;
+- upright: ``exp(-10 * (pitch - pitch_ref)^2)``, ``pitch_ref = uphill_lean * max(slope, 0)``
+  rad;
+- contact: the fraction of the two feet whose contact state equals the reference stance/swing;
+- grf: ``exp(-4 * max(0, GRF_total / body weight - 1.3)^2)`` if any foot carries load, else 0;
+- effort: ``exp(-0.05 * sum (tau_bio / mass)^2)``;
+- moment: ``exp(-k_m * sum over hips, knees (tau_bio / mass - M_ref(phase))^2)`` (N*m/kg),
+  held at 1 where |slope| exceeds ``moment_max_slope_deg`` (the reference moments are
+  level-ground moments: no target there).
+
+The versions: version 1 pose 0.40, contact 0.15, no moment term,
+instantaneous speed with k_v = 4, upright without lean; version 2 adds the moment term 0.10
+(pose 0.35, contact 0.10); version 3 (the default) weighs pose 0.30 and moment 0.15 and uses
+the stride-averaged speed with k_v = 25 and a forward trunk lean uphill (0.5 rad per rad of
+incline); version 4 has version 3's speed and posture terms with version 2's weights; version
+5 has version 3's terms with moment 0.25, pose 0.25, no effort term and no moment target on
+slopes steeper than 5 deg; version 6 has version 3's weights, version 5's slope rule and a 4x
+sharper moment term (k_m = 4; at a typical 0.3 N*m/kg error per joint version 3's term is still
+0.70).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from types import MappingProxyType
+from typing import Mapping
+
+from exo_sim.core.errors import ConfigError
+
+#: The reward terms, in the order they are computed and summed.
+TERMS = ('pose', 'velocity', 'speed', 'upright', 'contact', 'grf', 'effort', 'moment')
+#: The version ``ExoWalkEnv`` and ``exo-sim train-hcn`` use unless told otherwise.
+REWARD_VERSION = 3
+
+
+@dataclass(frozen=True)
+class RewardSpec:
+    """The terms and weights of one reward version.
+
+    :param version: the version number (key of :data:`REWARD_VERSIONS`).
+    :param weights: (term, weight) for every name of :data:`TERMS`, in that order; weights
+        >= 0, summing to 1.
+    :param speed_from_stride_average: the speed term compares the stride-averaged forward
+        speed (True) or the instantaneous pelvis forward velocity (False) with the command.
+    :param speed_sharpness: k_v of the speed term, 1 / (m/s)^2.
+    :param uphill_lean: trunk pitch reference per rad of incline (0 = upright everywhere).
+    :param moment_sharpness: k_m of the moment term, 1 / (N*m/kg)^2.
+    :param moment_max_slope_deg: |slope| above which the moment term is held at 1, deg;
+        None = the moment term is imitated on every slope.
+    """
+
+    version: int
+    weights: tuple[tuple[str, float], ...]
+    speed_from_stride_average: bool
+    speed_sharpness: float
+    uphill_lean: float
+    moment_sharpness: float = 1.0
+    moment_max_slope_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        names = tuple(name for name, _ in self.weights)
+        if names != TERMS:
+            raise ConfigError(f'reward version {self.version}: weights must name the terms '
+                              f'{TERMS} in that order, got {names}')
+        if any(w < 0.0 for _, w in self.weights):
+            raise ConfigError(f'reward version {self.version}: weights must be >= 0, got '
+                              f'{self.weights}')
+        total = sum(w for _, w in self.weights)
+        if not math.isclose(total, 1.0, abs_tol=1e-9):
+            raise ConfigError(f'reward version {self.version}: weights must sum to 1, got '
+                              f'{total}')
+
+    def weight(self, term: str) -> float:
+        """Return the weight of one term (a name of TERMS)."""
+        return dict(self.weights)[term]
+
+    def moment_imitated(self, slope_deg: float) -> bool:
+        """Tell whether the moment term is imitated on this slope (deg, incline +)."""
+        return self.moment_max_slope_deg is None or abs(slope_deg) <= self.moment_max_slope_deg
+
+    def total(self, terms: Mapping[str, float]) -> float:
+        """Return the reward of one step: the weighted sum of ``terms`` (every name of TERMS)."""
+        return sum(w * terms[name] for name, w in self.weights)
+
+
+def _weights(pose: float, contact: float, effort: float,
+             moment: float) -> tuple[tuple[str, float], ...]:
+    """Weights of the versions, which share velocity 0.05, speed 0.20, upright 0.10, grf 0.05."""
+    return (('pose', pose), ('velocity', 0.05), ('speed', 0.20), ('upright', 0.10),
+            ('contact', contact), ('grf', 0.05), ('effort', effort), ('moment', moment))
+
+
+_INSTANT_SPEED = {'speed_from_stride_average': False, 'speed_sharpness': 4.0, 'uphill_lean': 0.0}
+_STRIDE_SPEED = {'speed_from_stride_average': True, 'speed_sharpness': 25.0, 'uphill_lean': 0.5}
+
+#: Every reward version, by number.
+REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec for spec in (
+    RewardSpec(1, _weights(pose=0.40, contact=0.15, effort=0.05, moment=0.0), **_INSTANT_SPEED),
+    RewardSpec(2, _weights(pose=0.35, contact=0.10, effort=0.05, moment=0.10), **_INSTANT_SPEED),
+    RewardSpec(3, _weights(pose=0.30, contact=0.10, effort=0.05, moment=0.15), **_STRIDE_SPEED),
+    RewardSpec(4, _weights(pose=0.35, contact=0.10, effort=0.05, moment=0.10), **_STRIDE_SPEED),
+    RewardSpec(5, _weights(pose=0.25, contact=0.10, effort=0.0, moment=0.25), **_STRIDE_SPEED,
+               moment_max_slope_deg=5.0),
+    RewardSpec(6, _weights(pose=0.30, contact=0.10, effort=0.05, moment=0.15), **_STRIDE_SPEED,
+               moment_sharpness=4.0, moment_max_slope_deg=5.0),
+)})
+
+
+def reward_spec(version: int) -> RewardSpec:
+    """Return the frozen spec of a reward version.
+
+    :raises ConfigError: no such version.
+    """
+    try:
+        return REWARD_VERSIONS[version]
+    except (KeyError, TypeError):
+        raise ConfigError(f'reward_version must be one of {sorted(REWARD_VERSIONS)}, '
+                          f'got {version!r}') from None

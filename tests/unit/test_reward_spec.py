@@ -1,0 +1,91 @@
+"""Frozen reward specs: every version steps the environment exactly as the recorded reference."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from exo_sim.core.errors import ConfigError
+from exo_sim.core.hcn.env import ExoWalkEnv
+from exo_sim.core.hcn.reward import (REWARD_VERSION, REWARD_VERSIONS, reward_spec, RewardSpec,
+                                     TERMS)
+from tests.fixtures.reward_reference import REFERENCE_NPZ, run_scenario, SCENARIOS, VERSIONS
+
+
+@pytest.fixture(scope='module')
+def reference():
+    import mujoco
+    data = np.load(REFERENCE_NPZ)
+    recorded = str(data['mujoco_version'])
+    if recorded != mujoco.__version__:
+        pytest.skip(f'reward_reference.npz was recorded with mujoco {recorded}, this is '
+                    f'{mujoco.__version__}: bitwise comparison needs the same physics '
+                    '(regenerate: python -m tests.fixtures.reward_reference)')
+    return data
+
+
+def test_the_reference_covers_every_version():
+    assert tuple(sorted(REWARD_VERSIONS)) == VERSIONS
+    assert REWARD_VERSION in REWARD_VERSIONS
+
+
+@pytest.mark.parametrize('version', VERSIONS)
+def test_every_version_steps_bit_identical_to_the_reference(reference, version):
+    for name in SCENARIOS:
+        got = run_scenario(version, name)
+        for key, value in got.items():
+            want = reference[f'v{version}/{name}/{key}']
+            assert value.dtype == want.dtype and value.shape == want.shape, (name, key)
+            # bitwise, NaN included: the same bytes
+            assert value.tobytes() == want.tobytes(), (
+                f'version {version}, {name}: {key} differs (max |diff| '
+                f'{np.max(np.abs(value.astype(float) - want.astype(float)))})')
+
+
+def test_the_versions_differ_where_their_specs_do(reference):
+    # the reference is not one reward six times: v1 vs v3 speed terms, v5 on +10 deg
+    level_1 = reference['v1/level/terms'][:, TERMS.index('speed')]
+    level_3 = reference['v3/level/terms'][:, TERMS.index('speed')]
+    assert not np.array_equal(level_1, level_3)
+    moment_5 = reference['v5/incline_10/terms'][:, TERMS.index('moment')]
+    moment_3 = reference['v3/incline_10/terms'][:, TERMS.index('moment')]
+    assert np.all(moment_5 == 1.0) and np.all(moment_3 < 1.0)
+
+
+def test_specs_are_frozen_and_the_table_is_read_only():
+    spec = reward_spec(3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.speed_sharpness = 4.0
+    with pytest.raises(TypeError):
+        REWARD_VERSIONS[7] = spec
+    assert ExoWalkEnv(reward_version=6).reward_spec is REWARD_VERSIONS[6]
+
+
+def test_weights_name_every_term_and_sum_to_one():
+    for version, spec in REWARD_VERSIONS.items():
+        assert spec.version == version
+        assert tuple(name for name, _ in spec.weights) == TERMS
+        assert sum(w for _, w in spec.weights) == pytest.approx(1.0)
+    assert reward_spec(5).weight('effort') == 0.0 and reward_spec(1).weight('moment') == 0.0
+
+
+def test_bad_specs_and_versions_are_refused_with_what_was_found():
+    good = reward_spec(3)
+    with pytest.raises(ConfigError, match='must name the terms'):
+        dataclasses.replace(good, weights=good.weights[1:] + good.weights[:1])
+    with pytest.raises(ConfigError, match='sum to 1, got 1.1'):
+        dataclasses.replace(good, weights=(('pose', 0.4),) + good.weights[1:])
+    with pytest.raises(ConfigError, match='>= 0'):
+        dataclasses.replace(good, weights=(('pose', -0.1), ('velocity', 0.45))
+                            + good.weights[2:])
+    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6\], got 9'):
+        reward_spec(9)
+    with pytest.raises(ConfigError, match='reward_version'):
+        ExoWalkEnv(reward_version=0)
+    assert isinstance(good, RewardSpec)
+
+
+def test_moment_slope_rule():
+    assert reward_spec(3).moment_imitated(10.0)
+    assert reward_spec(6).moment_imitated(5.0) and reward_spec(6).moment_imitated(-5.0)
+    assert not reward_spec(5).moment_imitated(-5.5)
