@@ -9,9 +9,10 @@ Three places, each timed with ``perf_counter_ns`` around ``controller.step`` onl
   fed 100 Hz joint_states by a probe: the figure of ``ecn_callback_100hz.controller_step``.
   Its p50/p99 is the headline ``controller_step_us``.
 
-A/B in one run: the same three measurements with a *baseline* controller, the current package
-with its step modules (:data:`STEP_MODULES`) taken from :data:`BASELINE_COMMIT` (so the node
-shell and executor are the same in A and B), in alternating order over :data:`ROUNDS` rounds.
+A/B in one run: the same three measurements with a *baseline* controller: the exo_controller
+package of :data:`BASELINE_COMMIT` except the executor (:data:`CURRENT_MODULES`, kept from this
+tree so A and B spin the same way; files the baseline lacks are also kept), in alternating order
+over :data:`ROUNDS` rounds.
 Each variant runs in its own process (``python -m bench.controller_step --worker ...``), with
 the baseline package first on ``PYTHONPATH``. Durations of all rounds are pooled per variant
 (after :data:`WARMUP_STEPS` per run); per-round p50s and the 1-minute load average before each
@@ -37,7 +38,8 @@ from bench.stats import percentile
 
 BASELINE_COMMIT = '6c1a92f'
 PACKAGE_DIR = REPO_ROOT / 'ros_ws' / 'src' / 'exo_controller' / 'exo_controller'
-STEP_MODULES = ('controller.py', 'features.py', 'history.py', 'network.py', 'safety.py')
+#: Package files (relative to the package folder) that the baseline keeps from this tree.
+CURRENT_MODULES = ('ros/node_main.py',)
 ROUNDS = 2
 HOT_STEPS = 20_000
 PACED_STEPS = 800
@@ -47,18 +49,24 @@ TARGETS_US = {'in_node_p50': 50.0, 'in_node_p99': 150.0, 'hot_p50': 15.0}
 
 
 def baseline_package(dest: Path, commit: str = BASELINE_COMMIT) -> Path:
-    """Write the current exo_controller package with the step modules of ``commit``.
+    """Write the exo_controller package of ``commit`` with this tree's executor.
 
     :returns: the folder to put first on ``PYTHONPATH`` (holds ``exo_controller/``).
-    :raises subprocess.CalledProcessError: ``commit`` or a module unknown to git.
+    :raises subprocess.CalledProcessError: ``commit`` unknown to git.
     """
     target = dest / 'exo_controller'
     shutil.copytree(PACKAGE_DIR, target, ignore=shutil.ignore_patterns('__pycache__'))
-    for name in STEP_MODULES:
-        rel = (PACKAGE_DIR / 'core' / name).relative_to(REPO_ROOT)
+    rel_package = PACKAGE_DIR.relative_to(REPO_ROOT)
+    listed = subprocess.run(['git', 'ls-tree', '-r', '--name-only', commit, str(rel_package)],
+                            cwd=REPO_ROOT, check=True, capture_output=True, text=True).stdout
+    for rel in listed.split():
+        inner = Path(rel).relative_to(rel_package)
+        if str(inner) in CURRENT_MODULES or inner.suffix != '.py':
+            continue
         text = subprocess.run(['git', 'show', f'{commit}:{rel}'], cwd=REPO_ROOT, check=True,
                               capture_output=True, text=True).stdout
-        (target / 'core' / name).write_text(text)
+        (target / inner).parent.mkdir(parents=True, exist_ok=True)
+        (target / inner).write_text(text)
     return dest
 
 
@@ -184,7 +192,7 @@ def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PAC
         'controller_step_detail': {
             **detail,
             'baseline_commit': baseline_commit,
-            'baseline_modules': list(STEP_MODULES),
+            'baseline_keeps_current': list(CURRENT_MODULES),
             'rounds': rounds,
             'load_average_1m_per_run': loads,
             'targets_us': TARGETS_US,

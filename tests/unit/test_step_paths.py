@@ -29,6 +29,22 @@ def test_forward_one_is_bitwise_call_and_reuses_its_buffer():
     np.testing.assert_array_equal(bits(net.forward_one(inputs[0])), bits(kept))
 
 
+@pytest.mark.parametrize('name', ['ecn_level', 'ecn_incline_5', 'ecn_incline_10',
+                                  'ecn_decline_5', 'ecn_decline_10'])
+def test_forward_one_is_bitwise_call_for_the_shipped_models(name):
+    from exo_controller.core.errors import ModelError
+    from exo_controller.core.model_io import load_model
+    try:
+        net = load_model(name).numpy_net
+    except ModelError as exc:  # not shipped in this checkout
+        pytest.skip(f'{name}: {exc}')
+    rng = np.random.default_rng(6)
+    inputs = rng.normal(0.0, 1.0, size=(500, 33))
+    inputs[:, -1] = 0.025
+    for x in inputs:
+        np.testing.assert_array_equal(bits(net.forward_one(x)), bits(net(x)))
+
+
 def test_write_window_is_bitwise_build_features():
     hist = KinematicsHistory()
     rng = np.random.default_rng(4)

@@ -4,9 +4,10 @@ The torch module is used for training and batch inference; :class:`NumpyEcn` eva
 weights in float64 numpy for single-sample control (no torch dispatch overhead on the hot path).
 Outputs are normalized torques in [-1, 1]; multiply by ``max_torque_nm`` for N*m.
 
-Single-sample control uses :meth:`NumpyEcn.forward_one`: the same numpy operations on the same
-operands as :meth:`NumpyEcn.__call__` (so bit-identical outputs), written into buffers made
-once. Plain Python is no alternative for the layers: a 64 x 64 product is 4096 multiply-adds,
+Single-sample control uses :meth:`NumpyEcn.forward_one`: the same BLAS product (``np.dot``
+into a buffer calls the same gemv as ``@``; tested bitwise), bias add, ReLU and tanh as
+:meth:`NumpyEcn.__call__`, written into buffers made once, with the least call overhead numpy
+offers (positional ``out``, a 0-d zero). Plain Python is no alternative for the layers: a 64 x 64 product is 4096 multiply-adds,
 hundreds of microseconds in the interpreter, and a different summation order than BLAS.
 """
 
@@ -78,6 +79,7 @@ class NumpyEcn:
         layers = [(w.T, b, np.empty(w.shape[0])) for w, b in zip(self.weights, self.biases)]
         self._hidden_layers = tuple(layers[:-1])
         self._output_layer = layers[-1]
+        self._zero = np.zeros(())
 
     def __call__(self, features: np.ndarray) -> np.ndarray:
         """Map (33,) or (B, 33) features to (4,) or (B, 4) normalized torques."""
@@ -94,17 +96,17 @@ class NumpyEcn:
         Bit-identical to :meth:`__call__` on the same vector. The result is a buffer of this
         object, overwritten by the next call: copy it to keep it.
         """
-        matmul, add, relu = np.matmul, np.add, np.maximum
+        dot, add, relu, zero = np.dot, np.add, np.maximum, self._zero
         x = features
         for w_t, b, out in self._hidden_layers:
-            matmul(x, w_t, out=out)
-            add(out, b, out=out)
-            relu(out, 0.0, out=out)
+            dot(x, w_t, out)
+            add(out, b, out)
+            relu(out, zero, out=out)
             x = out
         w_t, b, out = self._output_layer
-        matmul(x, w_t, out=out)
-        add(out, b, out=out)
-        return np.tanh(out, out=out)
+        dot(x, w_t, out)
+        add(out, b, out)
+        return np.tanh(out, out)
 
 
 def _to_numpy(value) -> np.ndarray:
