@@ -190,9 +190,7 @@ def test_average_policy_cli_records_its_sources_and_keeps_the_input_range(tmp_pa
     assert not (tmp_path / 'bad').exists()
 
 
-def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
-    import subprocess
-    import sys
+def test_average_ppo_writes_a_resumable_mean_of_checkpoints(tmp_path, capsys):
     from pathlib import Path
 
     import torch
@@ -202,11 +200,8 @@ def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
     assert main(['train-hcn', '--smoke', '--resume', '--out', str(src)]) == 0
     zips = sorted((src / 'checkpoints').glob('ppo_*.zip'), key=lambda p: int(p.stem[4:]))
     assert len(zips) == 2
-    script = Path(__file__).resolve().parents[2] / 'scripts' / 'ppo_average.py'
     out = tmp_path / 'soup'
-    done = subprocess.run([sys.executable, str(script), '--run', str(src), '--from-steps', '0',
-                           '--out', str(out)], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
+    assert main(['average-ppo', '--run', str(src), '--from-steps', '0', '--out', str(out)]) == 0
     state = json.loads((out / 'train_state.json').read_text())
     soup = PPO.load(state['last_checkpoint'], device='cpu').policy.state_dict()
     parts = [PPO.load(z, device='cpu').policy.state_dict() for z in zips]
@@ -223,9 +218,10 @@ def test_ppo_average_script_writes_a_resumable_mean_of_checkpoints(tmp_path):
     assert main(['train-hcn', '--smoke', '--resume', '--out', str(out)]) == 0
     assert json.loads((out / 'train_state.json').read_text())['steps'] >= state['steps']
     # a missing checkpoint is a clear error
-    bad = subprocess.run([sys.executable, str(script), '--run', str(src), '--steps', '7',
-                          '--out', str(tmp_path / 'bad')], capture_output=True, text=True)
-    assert bad.returncode == 2 and 'missing' in bad.stderr
+    capsys.readouterr()
+    assert main(['average-ppo', '--run', str(src), '--steps', '7', '--out',
+                 str(tmp_path / 'bad')]) == 2
+    assert 'missing' in capsys.readouterr().err
 
 
 def test_corner_envs_draw_the_hard_corner_beyond_the_curriculum_only():

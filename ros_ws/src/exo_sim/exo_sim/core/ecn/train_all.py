@@ -1,0 +1,58 @@
+"""Train the five terrain ECNs with the shipped settings, the way the shipped ones were made.
+
+Every terrain is one :func:`~exo_sim.core.ecn.training.train_ecn` run with the default settings
+(three seeds distilled into one network), the main human policy (default
+``models/human_policy_pool/hcn10_avg_13862380``) and the four gait-style policies of
+``models/human_policy_pool`` (:data:`POOL_POLICIES`; episodes cycle through all five). Terrain
+``T`` writes ``<models>/ecn_T`` and logs into ``<runs>/T/`` (``train.log``, ``result.json``,
+``iterations.jsonl``, ``checkpoints/``). The runs are seeded and single-threaded, so running
+several terrains at once gives the same weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+import shlex
+from typing import Callable
+
+#: Terrains in training order.
+TERRAIN_ORDER = ('level', 'incline_5', 'decline_5', 'incline_10', 'decline_10')
+#: Main human policy of the shipped ECNs.
+MAIN_POLICY = 'models/human_policy_pool/hcn10_avg_13862380'
+#: The gait-style randomization pool (under models/human_policy_pool/).
+POOL_POLICIES = tuple(f'models/human_policy_pool/{name}' for name in
+                      ('hcn_6358864', 'hcn_7073616', 'hcn_8486736', 'hcn4_7483216'))
+
+
+def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY,
+                 extra_policies: tuple[str, ...] = POOL_POLICIES,
+                 terrains: tuple[str, ...] = TERRAIN_ORDER, workers: int = 1, **settings) -> list:
+    """One grid job (:class:`~exo_sim.core.ecn.grid.EcnJob`) per terrain.
+
+    The card of each records the equivalent ``exo-sim train-ecn`` command.
+    :param workers: processes collecting the episodes within one run.
+    :param settings: other :class:`~exo_sim.core.ecn.training.TrainEcnConfig` fields.
+    :raises ConfigError: bad settings.
+    """
+    from exo_sim.core.ecn.grid import EcnJob
+    from exo_sim.core.ecn.training import TrainEcnConfig
+    jobs = []
+    for terrain in terrains:
+        out, log = Path(models) / f'ecn_{terrain}', Path(runs) / terrain
+        argv = ['--terrain', terrain, '--policy', policy, '--out', str(out), '--log', str(log)]
+        for extra in extra_policies:
+            argv += ['--extra-policy', extra]
+        cfg = TrainEcnConfig(terrain=terrain, out_dir=str(out), log_dir=str(log), policy=policy,
+                             extra_policies=tuple(extra_policies), workers=workers,
+                             command='exo-sim train-ecn ' + ' '.join(shlex.quote(a)
+                                                                     for a in argv))
+        jobs.append(EcnJob(run_dir=str(log), config=replace(cfg, **settings)))
+    return jobs
+
+
+def train_terrains(jobs: list, *, parallel: int = 1,
+                   progress: Callable[[str], None] = print) -> list[dict]:
+    """Run the jobs, ``parallel`` at a time; return their summaries in job order."""
+    from exo_sim.core.ecn.grid import run_grid
+    return run_grid(jobs, workers=parallel, ray_address=None, progress=progress)

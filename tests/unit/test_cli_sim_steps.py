@@ -1,0 +1,94 @@
+"""``exo-sim`` pipeline steps: ecn-sim-table, train-ecn-all, select-hcn (average-ppo: test_sim_train)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import shutil
+
+import pytest
+
+from exo_sim.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+POOL = ROOT / 'models' / 'human_policy_pool'
+
+
+@pytest.mark.parametrize('command', ('select-hcn', 'average-ppo', 'ecn-sim-table',
+                                     'train-ecn-all'))
+def test_help_of_every_pipeline_subcommand(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, '--help'])
+    assert exc.value.code == 0
+    assert f'exo-sim {command}' in capsys.readouterr().out
+
+
+def test_ecn_sim_table_walks_reuses_and_writes_cards(tmp_path, untrained_models_dir, capsys):
+    from exo_controller.core.model_io import load_model
+    models = tmp_path / 'models'
+    shutil.copytree(untrained_models_dir / 'ecn_level', models / 'ecn_level')
+    out = tmp_path / 'sim'
+    argv = ['ecn-sim-table', '--models', str(models), '--terrains', 'level', '--speeds', '1.2',
+            '--duration', '2', '--out', str(out)]
+    assert main(argv + ['--write-cards']) == 0
+    doc = json.loads((out / 'sim_table.json').read_text())
+    (row,) = doc['rows']
+    assert row['terrain'] == 'level' and row['walked_s'] == {'none': 2.0, 'ecn': 2.0}
+    assert row['hip']['none']['exo_rms_nm'] == 0.0 and row['hip']['ecn']['exo_rms_nm'] > 0.0
+    for side in ('none', 'ecn'):
+        assert (out / 'level' / '1.2' / side / 'timeseries.csv').is_file()
+    card = load_model(models / 'ecn_level').card
+    assert card['metrics']['in_simulation']['rows'] == doc['rows']
+    assert '| level | 1.2 |' in (out / 'sim_table.md').read_text()
+    # --reuse rebuilds the same table from the kept walks
+    (out / 'sim_table.json').unlink()
+    assert main(argv + ['--reuse']) == 0
+    assert json.loads((out / 'sim_table.json').read_text())['rows'] == doc['rows']
+    assert 'level 1.2 m/s: RMS bio hip' in capsys.readouterr().out
+
+
+def test_ecn_sim_table_bad_input_exits_2(tmp_path, capsys):
+    assert main(['ecn-sim-table', '--terrains', 'lunar', '--out', str(tmp_path)]) == 2
+    assert '--terrains' in capsys.readouterr().err
+    assert main(['ecn-sim-table', '--models', str(tmp_path), '--terrains', 'level', '--speeds',
+                 '1.2', '--duration', '2', '--out', str(tmp_path / 'o')]) == 2
+    assert 'ecn_level' in capsys.readouterr().err
+
+
+def test_train_ecn_all_smoke_trains_each_terrain_with_the_pool(tmp_path):
+    from exo_controller.core.model_io import load_model
+    from exo_sim.core.ecn.train_all import POOL_POLICIES
+    models, runs = tmp_path / 'models', tmp_path / 'runs'
+    assert main(['train-ecn-all', '--smoke', '--terrains', 'level', '--policy',
+                 str(POOL / 'hcn10_avg_13862380'), '--models', str(models), '--runs',
+                 str(runs)]) == 0
+    card = load_model(models / 'ecn_level').card
+    assert card['terrain'] == 'level'
+    assert card['training']['command'].startswith('exo-sim train-ecn --terrain level --policy')
+    assert card['training']['command'].count('--extra-policy') == len(POOL_POLICIES)
+    assert json.loads((runs / 'level' / 'result.json').read_text())['terrain'] == 'level'
+    assert (runs / 'level' / 'train.log').read_text()
+
+
+def test_train_ecn_all_bad_jobs_exits_2(capsys):
+    assert main(['train-ecn-all', '--jobs', '0']) == 2
+    assert '--jobs' in capsys.readouterr().err
+
+
+def test_select_hcn_scores_each_checkpoint_once(tmp_path, capsys):
+    run = tmp_path / 'run'
+    assert main(['train-hcn', '--smoke', '--out', str(run)]) == 0
+    assert main(['select-hcn', '--run', str(run), '--duration', '0.5']) == 0
+    rows = json.loads((run / 'select.json').read_text())
+    assert len(rows) == 1 and rows[0]['walks'] == 45
+    assert 0 <= rows[0]['within_10pct'] <= rows[0]['no_fall'] <= 45
+    assert (Path(rows[0]['policy']) / 'policy_card.json').is_file()
+    capsys.readouterr()
+    assert main(['select-hcn', '--run', str(run), '--duration', '0.5']) == 0  # nothing new
+    assert len(json.loads((run / 'select.json').read_text())) == 1
+    assert 'ranked' in capsys.readouterr().out
+
+
+def test_select_hcn_on_a_folder_without_a_run_exits_2(tmp_path, capsys):
+    assert main(['select-hcn', '--run', str(tmp_path)]) == 2
+    assert 'train_state.json' in capsys.readouterr().err
