@@ -7,8 +7,9 @@ Outputs are normalized torques in [-1, 1]; multiply by ``max_torque_nm`` for N*m
 Single-sample control uses :meth:`NumpyEcn.forward_one`: the same BLAS product (``np.dot``
 into a buffer calls the same gemv as ``@``; tested bitwise), bias add, ReLU and tanh as
 :meth:`NumpyEcn.__call__`, written into buffers made once, with the least call overhead numpy
-offers (positional ``out``, a 0-d zero). Plain Python is no alternative for the layers: a 64 x 64 product is 4096 multiply-adds,
-hundreds of microseconds in the interpreter, and a different summation order than BLAS.
+offers (positional ``out``, a 0-d zero). Plain Python is no alternative for the layers: a
+64 x 64 product is 4096 multiply-adds, hundreds of microseconds in the interpreter, and a
+different summation order than BLAS.
 """
 
 from __future__ import annotations
