@@ -43,7 +43,7 @@ def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | No
     :param table: parsed table.json of a walk-table run (or None).
     :param command: the training command line(s), recorded verbatim.
     :param policy_dir: an exported policy to publish instead of ``policy_latest`` (e.g. a
-        checkpoint export of ``scripts/hcn_select.py``); the log is cut at its steps.
+        checkpoint export of ``exo-sim select-hcn``); the log is cut at its steps.
     :param log_paths: the progress.csv files of every job that led to it, oldest first
         (default: ``run_dir/progress.csv``).
     :raises PolicyFileError: the run has no exported policy or no log.
