@@ -73,8 +73,8 @@ class TrainEcnConfig:
     :param mirror: also fit on the left/right mirrored copy of every sample (the body is
         bilaterally symmetric; without it the ECN picks up the human policy's asymmetry).
     :param hip_offset_range_rad: hip angle offset range drawn per episode, rad; (0, 0) = none
-        (default; ecn_dataset.HIP_OFFSET_RANGE_RAD was tried and lowered the real-data
-        correlation, docs/ecn_training.md).
+        (default: ecn_dataset.HIP_OFFSET_RANGE_RAD lowers the correlation on the sample bags,
+        docs/ecn_training.md).
     :param target_lowpass_hz: zero-phase low-pass cutoff of the biological moment series
         before the pairing, Hz (``ecn_dataset.lowpass``); None = raw simulated moments.
     :param input_noise: training-time Gaussian noise on the standardized kinematic inputs

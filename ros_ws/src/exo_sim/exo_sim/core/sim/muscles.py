@@ -1,6 +1,6 @@
 """Musculoskeletal variant of the planar human: MuJoCo Hill-type muscles instead of joint PDs.
 
-Second tier of the simulation (issue 4, item 6). The bodies, joints, contacts and exoskeleton
+Second tier of the simulation. The bodies, joints, contacts and exoskeleton
 motors are exactly those of :mod:`exo_sim.core.sim.model_builder` (its MJCF is generated and
 post-processed); the six biological PD actuators ``bio_<joint>`` are replaced by 9 sagittal
 muscle groups per leg (18 muscles). The exo motors ``exo_<joint>`` stay ideal torque motors at

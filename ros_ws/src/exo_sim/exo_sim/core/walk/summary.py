@@ -1,6 +1,6 @@
 """Walk summary (``summary.json`` of ``exo-sim walk``) from a list of step records.
 
-Fields (contract, issue 4): fell, time_walked_s, commanded_speed_mps, mean_speed_mps, slope_deg,
+Fields (contract): fell, time_walked_s, commanded_speed_mps, mean_speed_mps, slope_deg,
 body_mass_kg, body_height_m, pelvis_assist_force_max_n, real_time_factor, moments
 (per joint hip_l, hip_r, knee_l, knee_r: bio_rms_nm, bio_peak_nm, exo_rms_nm), profiles
 (phase-normalized means over strides, 51 points 0..100 % of the right-leg gait cycle: angles

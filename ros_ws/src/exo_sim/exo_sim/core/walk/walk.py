@@ -195,7 +195,7 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
                    speed_regulation: bool = True,
                    progress: Callable[[str], None] | None = None, workers: int = 1,
                    ray_address: str | None = None) -> list[dict]:
-    """Walk every (body, speed, slope) of the issue's target table; one row dict per walk.
+    """Walk every (body, speed, slope) of the 45-walk target table; one row dict per walk.
 
     ``speed_regulation``: see :class:`~exo_sim.core.walk.runner.WalkConfig`. The walks run in
     ``workers`` processes, or as Ray tasks with ``ray_address``
@@ -224,7 +224,7 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
                     on_result=report)
 
 
-#: A walk tracks its command when the mean speed is within this fraction of it (issue 4).
+#: A walk tracks its command when the mean speed is within this fraction of it.
 SPEED_TOLERANCE_FRACTION = 0.10
 
 
