@@ -1,21 +1,84 @@
-"""The ``main`` of a node process: start, spin until SIGINT / SIGTERM, exit code.
+"""The ``main`` of every node process: start, spin until done or SIGINT / SIGTERM, exit code.
 
-:func:`run_node` is the whole ``main`` of ``ecn_node`` and ``sim_node``; the exo_eval nodes
-spin their own executors (they flush bags and results on shutdown) inside
-:func:`ends_at_shutdown`. exo_sim and exo_eval depend on exo_controller.
+:func:`run_node` is the whole ``main`` of the five nodes (ecn_node, sim_node, replay_node,
+evaluator_node, recorder_node). exo_sim and exo_eval depend on exo_controller.
+
+Executor: rclpy's ``EventsExecutor`` by default. It waits on middleware events instead of
+rebuilding a wait set for every callback, which about halves a subscription -> publish round
+trip on this kind of machine. Its ``spin()`` never returns to Python, so neither SIGINT nor
+SIGTERM could end it; :func:`spin_node` therefore drives it in slices of
+:data:`SPIN_SLICE_S` (``spin_until_future_complete`` with a timeout), which run every callback
+in between and hand control back to Python often enough for the signals. Set
+``EXO_ROS_EXECUTOR=single`` in the environment to run a node on the ``SingleThreadedExecutor``
+instead (for comparisons, or where the events executor misbehaves).
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
+import os
 import sys
-from typing import Callable, Iterator
+from typing import Callable, Iterator, TypeVar
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 
 from exo_controller.core.discovery import apply_localhost_discovery_default
+
+#: Environment variable choosing the executor of :func:`run_node`: one of :data:`EXECUTORS`.
+EXECUTOR_ENV = 'EXO_ROS_EXECUTOR'
+#: Executor kinds: ``events`` (default) or ``single`` (rclpy's SingleThreadedExecutor).
+EXECUTORS = ('events', 'single')
+#: Longest time the spin loop stays in the executor before it checks for the end, s. This is
+#: also how late a "done" condition or a signal can be noticed.
+SPIN_SLICE_S = 0.1
+
+N = TypeVar('N', bound=Node)
+
+
+def executor_kind(environ: dict[str, str] | None = None) -> str:
+    """Return the executor kind chosen by :data:`EXECUTOR_ENV` (``events`` when unset or empty).
+
+    :raises ValueError: a value that is not one of :data:`EXECUTORS`.
+    """
+    value = (os.environ if environ is None else environ).get(EXECUTOR_ENV, '') or 'events'
+    if value not in EXECUTORS:
+        raise ValueError(f'{EXECUTOR_ENV}: expected one of {", ".join(EXECUTORS)}, '
+                         f'found {value!r}')
+    return value
+
+
+def make_executor(kind: str | None = None) -> Executor:
+    """Return a new executor of ``kind`` (default: :func:`executor_kind`) on the default context.
+
+    :raises ValueError: an unknown kind.
+    """
+    kind = executor_kind() if kind is None else kind
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind == 'single':
+        return SingleThreadedExecutor()
+    raise ValueError(f'executor kind: expected one of {", ".join(EXECUTORS)}, found {kind!r}')
+
+
+def spin_node(executor: Executor, done: Callable[[], bool] | None = None) -> None:
+    """Run the executor's callbacks until ``done()`` is true or the context shuts down.
+
+    ``done`` is checked at least every :data:`SPIN_SLICE_S` (after every callback on the
+    single-threaded executor). Raises what the executor raises: KeyboardInterrupt on SIGINT
+    (or ExternalShutdownException, whichever comes first), ExternalShutdownException on SIGTERM.
+    """
+    done = done or (lambda: False)
+    if isinstance(executor, SingleThreadedExecutor):
+        while rclpy.ok() and not done():
+            executor.spin_once(timeout_sec=SPIN_SLICE_S)
+        return
+    never = Future()  # only the timeout ends each slice
+    while rclpy.ok() and not done():
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
 
 
 @contextmanager
@@ -23,9 +86,8 @@ def ends_at_shutdown() -> Iterator[None]:
     """Let SIGINT / SIGTERM end the enclosed spin loop; other errors propagate.
 
     A callback that was running when the signal shut the context down can fail on its
-    invalidated handles (or the wait set is invalid); that is the shutdown, not an error (a rare
-    race, between the signal and a callback in flight). While the context is up, errors
-    propagate.
+    invalidated handles (or the wait set is invalid); that is the shutdown, not an error.
+    While the context is up, errors propagate.
     """
     try:
         yield
@@ -36,26 +98,68 @@ def ends_at_shutdown() -> Iterator[None]:
             raise
 
 
-def run_node(name: str, make_node: Callable[[], Node],
+def run_node(name: str, make_node: Callable[[], N],
              startup_errors: tuple[type[BaseException], ...],
-             args: list[str] | None = None) -> int:
-    """Run ``make_node()`` until shutdown; 0 then, 2 when it raises one of ``startup_errors``.
+             args: list[str] | None = None, *,
+             done: Callable[[N], bool] | None = None,
+             at_exit: Callable[[N, str], int | None] | None = None) -> int:
+    """Run ``make_node()`` until ``done(node)``, SIGINT or SIGTERM; return the exit code.
 
-    The startup error goes to stderr as ``<name>: cannot start: <message>`` (no traceback).
+    :param name: the node's name in messages (``<name>: cannot start: <message>``).
+    :param startup_errors: errors of ``make_node`` that mean bad settings: the message goes to
+        stderr without a traceback and the exit code is 2.
+    :param done: the node's own end (e.g. the end of a replay); ``None`` = run until a signal.
+    :param at_exit: called once after spinning, before the node is destroyed, with how the
+        spin ended: ``'done'``, ``'SIGINT'``, ``'shutdown (SIGTERM or SIGINT)'`` or
+        ``'shutdown'``; it flushes what the node holds and returns the exit code (``None`` = 0).
+
+    A signal while ``make_node`` runs ends the process with 0 and one line on stdout.
     Discovery defaults to this machine (:mod:`exo_controller.core.discovery`).
     """
     apply_localhost_discovery_default()
     rclpy.init(args=args)
     try:
-        node = make_node()
-    except startup_errors as exc:
+        executor = make_executor()
+    except ValueError as exc:
         print(f'{name}: cannot start: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     try:
-        with ends_at_shutdown():
-            rclpy.spin(node)
-    finally:
-        node.destroy_node()
+        node = make_node()
+    except startup_errors as exc:
+        print(f'{name}: cannot start: {exc}', file=sys.stderr)
+        executor.shutdown()
         rclpy.try_shutdown()
-    return 0
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print(f'{name}: stopped while starting', flush=True)
+        executor.shutdown()
+        rclpy.try_shutdown()
+        return 0
+    executor.add_node(node)
+    ended_by = 'shutdown'
+    code: int | None = 0
+    try:
+        try:
+            spin_node(executor, None if done is None else (lambda: done(node)))
+            if rclpy.ok():
+                ended_by = 'done'
+        except KeyboardInterrupt:
+            ended_by = 'SIGINT'
+        except ExternalShutdownException:
+            ended_by = 'shutdown (SIGTERM or SIGINT)'
+        except Exception:
+            # the signal shut the context down while a callback ran or the executor waited:
+            # its handles are then invalid; that is the shutdown, not an error
+            if rclpy.ok():
+                raise
+            ended_by = 'shutdown (SIGTERM or SIGINT)'
+    finally:
+        try:
+            if at_exit is not None:
+                code = at_exit(node, ended_by)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
+    return 0 if code is None else code

@@ -36,8 +36,9 @@ from rosbags.typesys import get_typestore, Stores
 import yaml
 
 from exo_controller.core.features import JOINT_NAMES, N_JOINTS, SAMPLE_PERIOD_NS, SAMPLE_RATE_HZ
-from exo_eval.core.cdr_joint_state import decode_uniform
+from exo_eval.core.cdr_joint_state import decode_uniform, decode_uniform_array
 from exo_eval.core.errors import InputFileError, OutputExistsError
+from exo_eval.core.mcap_scan import scan_channels
 from exo_eval.core.trial import Trial
 
 #: Topic of the joint kinematics (relative name, contract).
@@ -62,6 +63,9 @@ UNITS: dict[str, str] = {
 #: Sign convention of the bag layout (stored in every bag).
 SIGNS = ('flexion-positive: hip and knee angles, velocities and moments are positive in '
          'flexion (a positive moment is a flexor moment)')
+
+#: libyaml's loader when PyYAML has it (about 20x faster on metadata.yaml), else the Python one.
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _JointState = _TYPESTORE.types['sensor_msgs/msg/JointState']
@@ -185,8 +189,12 @@ def _read_metadata_yaml(path: Path) -> dict:
                                    'metadata.yaml)')
     if not meta_file.is_file():
         raise InputFileError(meta_file, 'missing: not a rosbag2 bag folder')
+    text = meta_file.read_text(encoding='utf8')
     try:
-        doc = yaml.safe_load(meta_file.read_text(encoding='utf8'))
+        try:
+            doc = yaml.load(text, Loader=_YAML_LOADER)
+        except yaml.YAMLError:
+            doc = yaml.safe_load(text)  # the pure-Python loader's message names the problem
         info = doc['rosbag2_bagfile_information']
     except (yaml.YAMLError, KeyError, TypeError) as exc:
         raise InputFileError(meta_file, f'not a rosbag2 metadata file ({exc})') from None
@@ -202,7 +210,10 @@ def read_trial_metadata(path: str | Path) -> dict:
     :raises InputFileError: no bag folder, or a bag without exo_eval trial metadata.
     """
     path = Path(path)
-    info = _read_metadata_yaml(path)
+    return _trial_metadata(path, _read_metadata_yaml(path))
+
+
+def _trial_metadata(path: Path, info: dict) -> dict:
     custom = info.get('custom_data') or {}
     if CUSTOM_DATA_KEY not in custom:
         raise InputFileError(path / 'metadata.yaml', 'not an exo_eval trial bag: custom_data '
@@ -273,7 +284,64 @@ def read_trial(path: str | Path) -> Trial:
         stamps.
     """
     path = Path(path)
-    doc = read_trial_metadata(path)
+    info = _read_metadata_yaml(path)
+    doc = _trial_metadata(path, info)
+    fast = _read_plain_mcap(path, info)
+    if fast is not None:
+        js_stamps, kin, mo_stamps, moment = fast
+    else:
+        js_stamps, kin, mo_stamps, moment = _read_with_rosbags(path)
+    return _trial_from_arrays(path, doc, js_stamps, kin, mo_stamps, moment)
+
+
+def _read_plain_mcap(path: Path, info: dict) -> tuple[np.ndarray, ...] | None:
+    """(js stamps, kinematics (2, N, 4), moment stamps, moments (N, 4)) of a plain trial bag.
+
+    The plain case is what :func:`write_trial` writes: one uncompressed MCAP file, both topics
+    as sensor_msgs/JointState in CDR with one layout each and the joint names of the contract.
+    Anything else returns None (the general reader then decides, with its error messages).
+    """
+    try:
+        if (info['version'] > 9 or info['storage_identifier'] != 'mcap'
+                or (info.get('compression_mode') or 'none').lower() != 'none'
+                or len(info['relative_file_paths']) != 1):
+            return None
+        info['duration']['nanoseconds'], info['starting_time']['nanoseconds_since_epoch']
+        info['message_count']  # keys the general reader requires: it names what is missing
+        topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+        for t in topics.values():
+            if t['topic_metadata'].get('serialization_format') != 'cdr':
+                return None
+        file = path / Path(info['relative_file_paths'][0]).name
+    except (KeyError, TypeError, AttributeError):
+        return None
+    if not file.is_file():
+        return None
+    channels = scan_channels(file)
+    if channels is None:
+        return None
+    out = []
+    for topic, field in ((JOINT_STATES_TOPIC, 'position'), (MOMENTS_TOPIC, 'effort')):
+        block = channels.get(topic)
+        meta = topics.get(topic)
+        if (block is None or meta is None or block.schema_name != JOINT_STATE_TYPE
+                or meta['topic_metadata'].get('type') != JOINT_STATE_TYPE
+                or meta.get('message_count') != len(block.log_time_ns)):
+            return None
+        batch = decode_uniform_array(block.payload)
+        if batch is None or batch.names != JOINT_NAMES:
+            return None
+        values = getattr(batch, field)
+        if values.shape[1] != N_JOINTS or (field == 'position'
+                                           and batch.velocity.shape[1] != N_JOINTS):
+            return None
+        out += [batch.stamps_ns,
+                np.stack([values, batch.velocity]) if field == 'position' else values]
+    return tuple(out)
+
+
+def _read_with_rosbags(path: Path) -> tuple[np.ndarray, ...]:
+    """:func:`_read_plain_mcap`'s arrays through the rosbags reader (any bag it can read)."""
     try:
         with Reader(path) as reader:
             js_stamps, kin = _decode_topic(reader, path, JOINT_STATES_TOPIC, 'position')
@@ -282,6 +350,11 @@ def read_trial(path: str | Path) -> Trial:
         raise
     except Exception as exc:  # rosbags raises several types for truncated or foreign files
         raise InputFileError(path, f'cannot read bag ({type(exc).__name__}: {exc})') from None
+    return js_stamps, kin, mo_stamps, moment
+
+
+def _trial_from_arrays(path: Path, doc: dict, js_stamps: np.ndarray, kin: np.ndarray,
+                       mo_stamps: np.ndarray, moment: np.ndarray) -> Trial:
     if not np.array_equal(js_stamps, mo_stamps):
         raise InputFileError(path, 'topics have different stamps', column=MOMENTS_TOPIC,
                              expected=f'{len(js_stamps)} stamps equal to {JOINT_STATES_TOPIC}',

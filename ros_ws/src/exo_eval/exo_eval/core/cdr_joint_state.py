@@ -85,28 +85,40 @@ def decode_uniform(raws: Sequence[bytes]) -> JointStateBatch | None:
     """
     if not raws:
         return None
-    layout = _layout(raws[0])
-    if layout is None:
-        return None
-    names, arrays = layout
     size = len(raws[0])
     if any(len(r) != size for r in raws):
         return None
-    data = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), size)
-    variable = np.zeros(size, dtype=bool)
-    variable[_HEADER_BYTES:_HEADER_BYTES + 8] = True  # stamp
-    for offset, count in arrays:
-        variable[offset:offset + 8 * count] = True
-    fixed = ~variable
-    if not np.array_equal(data[:, fixed], np.broadcast_to(data[0, fixed],
-                                                          (len(raws), int(fixed.sum())))):
+    return decode_uniform_array(np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(
+        len(raws), size))
+
+
+def decode_uniform_array(data: np.ndarray) -> JointStateBatch | None:
+    """:func:`decode_uniform` of messages given as one (M, S) uint8 array, one message a row.
+
+    :returns: the decoded batch, or None when the rows do not share one layout (or M is 0).
+    """
+    if data.ndim != 2 or data.shape[0] == 0:
         return None
+    layout = _layout(data[0].tobytes())
+    if layout is None:
+        return None
+    names, arrays = layout
+    # the bytes between the stamp and the value arrays must be the same in every message
+    variable = sorted([(_HEADER_BYTES, _HEADER_BYTES + 8)]
+                      + [(offset, offset + 8 * count) for offset, count in arrays])
+    fixed_from = 0
+    for start, stop in variable + [(data.shape[1], data.shape[1])]:
+        if start > fixed_from and not (data[:, fixed_from:start]
+                                       == data[0, fixed_from:start]).all():
+            return None
+        fixed_from = max(fixed_from, stop)
+    n = data.shape[0]
     stamp = data[:, _HEADER_BYTES:_HEADER_BYTES + 8].copy().view('<i4')
     sec = stamp[:, 0].astype(np.int64)
     nanosec = stamp[:, 1].view(np.uint32).astype(np.int64)
     values = []
     for offset, count in arrays:
         block = data[:, offset:offset + 8 * count].copy()
-        values.append(block.view('<f8').astype(np.float64).reshape(len(raws), count))
+        values.append(block.view('<f8').astype(np.float64).reshape(n, count))
     return JointStateBatch(stamps_ns=sec * 1_000_000_000 + nanosec, names=names,
                            position=values[0], velocity=values[1], effort=values[2])
