@@ -11,7 +11,8 @@ from exo_controller.core.errors import ConfigError, ModelError
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.model_io import save_model
 from exo_controller.core.network import make_network
-from exo_controller.ros.ecn_node import PARAMETERS, EcnNode
+from exo_controller.core.ecn_params import ECN_NODE_SPEC
+from exo_controller.ros.ecn_node import EcnNode
 from helpers.ros_env import wait_until
 
 
@@ -28,9 +29,10 @@ def make_node(**params):
 def test_parameters_declared_with_descriptions(rclpy_init, model_dir):
     node = make_node(model=str(model_dir))
     try:
-        for name in PARAMETERS:
-            descriptor = node.describe_parameter(name)
-            assert descriptor.description, name
+        for spec in ECN_NODE_SPEC.params:
+            descriptor = node.describe_parameter(spec.name)
+            assert descriptor.description == spec.description, spec.name
+            assert descriptor.read_only is not spec.runtime, spec.name
         assert node.config.controller.delay_s == 0.025
         assert node.config.trigger == 'timer'
     finally:

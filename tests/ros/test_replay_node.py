@@ -193,7 +193,8 @@ def test_integer_rate_is_accepted(rclpy_init, trial_bag):
 @pytest.mark.parametrize('name, value, words', [
     ('rate', 1e-9, '0.01 <= rate <= 1000'), ('rate', float('nan'), '0.01 <= rate'),
     ('rate', 'fast', 'a number, not str'), ('start_delay_s', -1.0, '0 <= start_delay_s'),
-    ('wait_for_subscribers', -2, '0 <= n'), ('loop', 1, 'true or false'),
+    ('wait_for_subscribers', -2, '0 <= wait_for_subscribers <= 1000'),
+    ('loop', 1, 'true or false'),
 ])
 def test_bad_parameters_are_refused_naming_them(rclpy_init, trial_bag, name, value, words):
     from exo_eval.core.node_config import ParameterError

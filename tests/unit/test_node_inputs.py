@@ -11,7 +11,7 @@ from exo_controller.core.joint_map import JointMapper
 from exo_controller.core.node_config import ecn_node_config
 from exo_controller.core.parameters import coerce_parameter, unknown_parameter_warnings
 from exo_controller.core.problem_log import ProblemLog
-from exo_controller.ros.ecn_node import PARAMETERS as ECN_PARAMETERS
+from exo_controller.core.ecn_params import ECN_NODE_SPEC
 
 
 @pytest.mark.parametrize('value, default, expected', [
@@ -41,7 +41,7 @@ def test_unknown_parameters_are_named_with_a_hint():
 
 
 def _ecn_params(**changes):
-    return {**{name: default for name, (default, _) in ECN_PARAMETERS.items()}, **changes}
+    return {**ECN_NODE_SPEC.defaults(), **changes}
 
 
 @pytest.mark.parametrize('slew', [-1.0, math.nan, math.inf])

@@ -27,18 +27,40 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Mapping, Protocol
 
 import numpy as np
 
+from exo_controller.core.ecn_params import ECN_NODE_SPEC
 from exo_controller.core.errors import ConfigError
-from exo_controller.core.features import (DEFAULT_DELAY_S, MAX_TORQUE_NM, N_JOINTS,
-                                          build_features, sample_in_range)
+from exo_controller.core.features import (feature_buffer, joint_values, N_JOINTS, N_WINDOW,
+                                          SAMPLE_PERIOD_NS, values_in_range)
 from exo_controller.core.history import KinematicsHistory
-from exo_controller.core.safety import DelayLine, clamp_torque, slew_limit
+from exo_controller.core.model_switch import ModelSwitch, TorqueSource
+from exo_controller.core.safety import (clamp_torque, clamp_torque_values, DelayLine,
+                                        slew_limit)
+
+_SPEC = ECN_NODE_SPEC
+#: Period of the ECN (its 100 Hz history), s: the step of a model switch's crossfade.
+SAMPLE_PERIOD_S = SAMPLE_PERIOD_NS / 1e9
+_CONTROLLER_FIELDS = ('delay_s', 'output_delay_s', 'max_torque_nm', 'watchdog_s',
+                      'slew_rate_nm_s', 'max_gap_s', 'switch_blend_s')
 
 Policy = Callable[[np.ndarray], np.ndarray]
-"""(33,) features -> (4,) normalized torques in [-1, 1]."""
+"""(33,) features -> (4,) normalized torques in [-1, 1].
+
+A policy may also offer ``forward_one(features) -> (4,)`` that returns the same values into a
+reused buffer (:meth:`~exo_controller.core.network.NumpyEcn.forward_one`); the step uses it."""
+
+
+class ModelChooser(Protocol):
+    """Names the model to run from the kinematic history (e.g. the terrain selector)."""
+
+    def update(self, features_32: np.ndarray) -> str:
+        """Take one period's (32,) kinematic features; return the model name to run now."""
+
+    def interrupt(self) -> None:
+        """Forget the stride in progress (the history broke)."""
 
 
 class Status(enum.Enum):
@@ -53,40 +75,30 @@ class Status(enum.Enum):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Validated controller settings.
+    """Validated controller settings; defaults and ranges from ECN_NODE_SPEC (ecn_params).
 
     :param delay_s: delay parameter fed to the network, s (paper default 0.025).
     :param output_delay_s: extra delay of the published command, s (delay experiments).
     :param max_torque_nm: clamp and scale of the normalized output, N*m.
     :param watchdog_s: input age after which the command is zero, s.
-    :param slew_rate_nm_s: max torque change rate, N*m/s; None disables.
+    :param slew_rate_nm_s: max torque change rate, N*m/s; None (or 0) disables.
     :param max_gap_s: longest input gap the history bridges, s.
+    :param switch_blend_s: crossfade time of a model switch, s (0 = at once).
     """
 
-    delay_s: float = DEFAULT_DELAY_S
-    output_delay_s: float = 0.0
-    max_torque_nm: float = MAX_TORQUE_NM
-    watchdog_s: float = 0.1
+    delay_s: float = _SPEC['delay_s'].default
+    output_delay_s: float = _SPEC['output_delay_s'].default
+    max_torque_nm: float = _SPEC['max_torque_nm'].default
+    watchdog_s: float = _SPEC['watchdog_s'].default
     slew_rate_nm_s: float | None = None
-    max_gap_s: float = 0.05
+    max_gap_s: float = _SPEC['max_gap_s'].default
+    switch_blend_s: float = _SPEC['switch_blend_s'].default
 
     def __post_init__(self) -> None:
-        checks = [
-            ('delay_s', self.delay_s, 0.0 <= self.delay_s <= 1.0, '0 <= delay_s <= 1.0 s'),
-            ('output_delay_s', self.output_delay_s, 0.0 <= self.output_delay_s <= 1.0,
-             '0 <= output_delay_s <= 1.0 s'),
-            ('max_torque_nm', self.max_torque_nm, 0.0 < self.max_torque_nm <= 200.0,
-             '0 < max_torque_nm <= 200 N*m'),
-            ('watchdog_s', self.watchdog_s, 0.0 < self.watchdog_s <= 10.0,
-             '0 < watchdog_s <= 10 s'),
-            ('max_gap_s', self.max_gap_s, 0.0 < self.max_gap_s <= 1.0, '0 < max_gap_s <= 1 s'),
-        ]
-        if self.slew_rate_nm_s is not None:
-            checks.append(('slew_rate_nm_s', self.slew_rate_nm_s, self.slew_rate_nm_s > 0,
-                           '> 0 N*m/s, or unset to disable'))
-        for name, value, ok, requirement in checks:
-            if not (np.isfinite(value) and ok):
-                raise ConfigError(name, value, requirement)
+        for name in _CONTROLLER_FIELDS:
+            value = getattr(self, name)
+            if value is not None:
+                _SPEC[name].validate(value, ConfigError)
 
 
 @dataclass(frozen=True)
@@ -122,19 +134,78 @@ class EcnController:
 
     :param policy: (33,) -> (4,) normalized torques, e.g. ``LoadedModel.numpy_net``.
     :param config: validated settings.
+    :param model_name: name of the policy's model (logs, :attr:`model_name`).
+
+    :meth:`reconfigure` changes the settings and the model while running: a new model,
+    ``delay_s`` or ``max_torque_nm`` starts a crossfade at the next control period (a new
+    100 Hz grid point) through :class:`~exo_controller.core.model_switch.ModelSwitch`; the
+    history is kept.
     """
 
-    def __init__(self, policy: Policy, config: ControllerConfig | None = None) -> None:
-        self.policy = policy
+    def __init__(self, policy: Policy, config: ControllerConfig | None = None,
+                 model_name: str = 'model') -> None:
         self.config = config or ControllerConfig()
+        self.switch = ModelSwitch(TorqueSource(model_name, policy, self.config.delay_s,
+                                               self.config.max_torque_nm),
+                                  SAMPLE_PERIOD_S, self.config.switch_blend_s)
+        self._chooser: ModelChooser | None = None
+        self._chooser_policies: Mapping[str, Policy] = {}
         self.history = KinematicsHistory(self.config.max_gap_s)
         self._delay = DelayLine(self.config.output_delay_s)
+        self._features = feature_buffer(self.config.delay_s)
         self._last_output = np.zeros(N_JOINTS)
         self._last_output_stamp_ns: int | None = None
         self._fresh_received_ns: int | None = None
         self._computed_grid_ns: int | None = None
         self._bad_input = False
         self.bad_samples = 0
+
+    @property
+    def policy(self) -> Policy:
+        """The policy running now (the new one from the first period of a switch)."""
+        return self.switch.source.policy
+
+    @property
+    def model_name(self) -> str:
+        """Name of the model running now, or of the one a pending switch will run."""
+        return self.switch.target.name
+
+    def reconfigure(self, config: ControllerConfig, policy: Policy | None = None,
+                    model_name: str | None = None) -> None:
+        """Take new settings now and, when the torque source changes, switch at the next period.
+
+        The torque source is (policy, ``delay_s``, ``max_torque_nm``); a change of any of them
+        crossfades over ``config.switch_blend_s``. ``output_delay_s``, ``slew_rate_nm_s`` and
+        ``watchdog_s`` apply from the next command on; commands already queued keep their
+        stamps and are released ``output_delay_s`` after them.
+
+        :raises ConfigError: ``max_gap_s`` differs (the history's grid depends on it).
+        """
+        if config.max_gap_s != self.config.max_gap_s:
+            raise ConfigError('max_gap_s', config.max_gap_s,
+                              f'{self.config.max_gap_s} (fixed while running)')
+        target = self.switch.target
+        source = TorqueSource(model_name or target.name, policy or target.policy,
+                              config.delay_s, config.max_torque_nm)
+        self.config = config
+        self._delay.delay_ns = int(round(config.output_delay_s * 1e9))
+        self.switch.blend_s = config.switch_blend_s
+        if source != target:
+            self.switch.request(source, config.switch_blend_s)
+
+    def choose_models_with(self, chooser: ModelChooser | None,
+                           policies: Mapping[str, Policy] | None = None) -> None:
+        """Let ``chooser`` name the model each control period (``model:=auto``); None = stop.
+
+        Each period, before the torque is computed, ``chooser.update`` gets the 32 kinematic
+        features of the history; a name other than the running model's starts the same
+        blended switch as :meth:`reconfigure`, at this period. When the history breaks (bad
+        input, warm-up after a gap) ``chooser.interrupt()`` is called.
+
+        :param policies: model name -> policy, for every name the chooser can return.
+        """
+        self._chooser = chooser
+        self._chooser_policies = dict(policies or {})
 
     def push(self, sample: JointSample, received_ns: int | None = None) -> Status:
         """Store one input sample; ``received_ns`` is the local clock at receipt (watchdog).
@@ -145,7 +216,9 @@ class EcnController:
         :returns: BAD_INPUT for a rejected sample, else WARMING_UP or OK.
         """
         received = sample.stamp_ns if received_ns is None else int(received_ns)
-        if not sample_in_range(sample.angle_rad, sample.velocity_rad_s):
+        angle = joint_values(sample.angle_rad)
+        velocity = joint_values(sample.velocity_rad_s)
+        if not values_in_range(angle, velocity):
             self._fresh_received_ns = received
             self.bad_samples += 1
             self._bad_input = True
@@ -153,7 +226,7 @@ class EcnController:
             self._delay.clear()
             return Status.BAD_INPUT
         self._bad_input = False
-        if self.history.push(sample.stamp_ns, sample.angle_rad, sample.velocity_rad_s) > 0:
+        if self.history.push_values(sample.stamp_ns, angle, velocity) > 0:
             self._fresh_received_ns = received
         return Status.OK if self.history.ready else Status.WARMING_UP
 
@@ -200,10 +273,30 @@ class EcnController:
         """ECN torque in N*m (clamped) for the current history; zeros when not ready."""
         if not self.history.ready:
             return np.zeros(N_JOINTS)
-        angle, velocity = self.history.arrays()
-        features = build_features(angle, velocity, self.config.delay_s)
-        normalized = np.asarray(self.policy(features), dtype=np.float64).reshape(N_JOINTS)
-        return clamp_torque(normalized * self.config.max_torque_nm, self.config.max_torque_nm)
+        features = self._features  # reused: no per-step allocation on the way in
+        self.history.write_window(features)
+        if self._chooser is not None:
+            self._choose(features[:N_WINDOW].copy())
+        source = self.switch.begin_period()  # a pending switch starts here, a period boundary
+        features[N_WINDOW] = source.delay_s
+        forward_one = getattr(source.policy, 'forward_one', None)
+        if forward_one is not None:
+            normalized = forward_one(features)
+        else:  # a plain callable may keep its input: give it its own
+            normalized = np.asarray(source.policy(features.copy()),
+                                    dtype=np.float64).reshape(N_JOINTS)
+        torque = np.array(clamp_torque_values(normalized.tolist(), source.max_torque_nm))
+        if not self.switch.blending:
+            return torque
+        blended = self.switch.torque_nm(features[:N_WINDOW], current_nm=torque)
+        return clamp_torque(blended, self.config.max_torque_nm)
+
+    def _choose(self, kinematic_features: np.ndarray) -> None:
+        name = self._chooser.update(kinematic_features)
+        if name != self.switch.target.name:
+            self.switch.request(TorqueSource(name, self._chooser_policies[name],
+                                             self.config.delay_s, self.config.max_torque_nm),
+                                self.config.switch_blend_s)
 
     def _output(self, input_stamp_ns: int) -> TorqueCommand:
         if self._bad_input:
@@ -232,6 +325,9 @@ class EcnController:
         return TorqueCommand(stamp_ns, torque.copy(), Status.OK)
 
     def _zero(self, stamp_ns: int, status: Status) -> TorqueCommand:
+        self.switch.finish()  # nothing to crossfade from a zero output
+        if self._chooser is not None and status in (Status.BAD_INPUT, Status.WARMING_UP):
+            self._chooser.interrupt()  # the history broke: the stride in progress is lost
         self._last_output = np.zeros(N_JOINTS)
         self._last_output_stamp_ns = None
         self._computed_grid_ns = None

@@ -20,51 +20,29 @@ import sys
 import time
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 import torch
 
 from exo_controller.core.controller import EcnController, JointSample, Status, TorqueCommand
+from exo_controller.core.ecn_params import AUTO_MODEL, ECN_NODE_SPEC
 from exo_controller.core.errors import ConfigError, ExoControllerError
-from exo_controller.core.features import JOINT_NAMES, N_JOINTS
+from exo_controller.core.features import N_JOINTS
 from exo_controller.core.joint_map import JointMapper
-from exo_controller.core.model_io import load_model
+from exo_controller.core.model_cache import ModelCache
+from exo_controller.core.terrain_selector import TerrainSelector
 from exo_controller.core.node_config import ecn_node_config, EcnNodeConfig
 from exo_controller.core.problem_log import held_back_note, ProblemLog
 from exo_controller.ros.node_main import run_node
-from exo_controller.ros.parameters import declare_and_read
+from exo_controller.ros.parameters import declare_spec
 
-#: name -> (default, description). One place for every parameter (README table source).
-PARAMETERS: dict[str, tuple[object, str]] = {
-    'model': ('ecn_level', 'Model folder, or a name under models_dir. A missing or bad model '
-                           'stops the node at start.'),
-    'models_dir': ('', "Folder for model names ('' = the repository's models/)."),
-    'delay_s': (0.025, 'Delay parameter fed to the network, s (paper default 25 ms).'),
-    'output_delay_s': (0.0, 'Extra delay of the published command, s (delay experiments); '
-                            'the command stamp is shifted by it.'),
-    'delay_table': ('', "delay_table.json of exo-eval tune-delay ('' = off): the output delay "
-                        'is taken from it for `condition` instead of output_delay_s.'),
-    'condition': ('', 'Walking condition to look up in delay_table, e.g. level_1.2 or '
-                      'incline_5; a condition the table lacks stops the node at start.'),
-    'rate_hz': (100.0, 'Publish rate in timer mode, Hz. The network itself always sees a '
-                       '100 Hz history.'),
-    'trigger': ('timer', "'timer': publish at rate_hz; 'message': once per joint_states "
-                         'message.'),
-    'joint_names': (list(JOINT_NAMES), 'Device names of hip_flexion_l, hip_flexion_r, '
-                                       'knee_flexion_l, knee_flexion_r, in that order. '
-                                       'Wrong names give zero torque and a warning.'),
-    'max_torque_nm': (50.0, 'Clamp and scale of the output, N*m.'),
-    'watchdog_s': (0.1, 'The command is zero at the latest this long after the newest fresh '
-                        'sample (one that advances the 100 Hz history), s, in both trigger '
-                        'modes; repeated or old stamps do not count.'),
-    'slew_rate_nm_s': (0.0, 'Max torque change rate, N*m/s (0 = off; negative refused).'),
-    'max_gap_s': (0.05, 'Longest input gap bridged by the history; longer gaps restart it.'),
-    'commands_topic': ('', "Float64MultiArray topic for forward_command_controller "
-                           "('' = off), e.g. exo_controller/commands."),
-    'sensor_qos': ('best_effort', "'best_effort' (matches any publisher) or 'reliable'."),
-}
+
+#: Folder of the terrain selector under models_dir (``model:=auto`` without ``selector``).
+SELECTOR_FOLDER = 'terrain_selector'
 
 
 class EcnNode(Node):
@@ -75,9 +53,29 @@ class EcnNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('ecn_node', **node_kwargs)
-        self.config = self._read_config()
-        model = load_model(self.config.model, self.config.models_dir or None)
-        self.controller = EcnController(model.numpy_net, self.config.controller)
+        values = declare_spec(self, ECN_NODE_SPEC, ConfigError)
+        self.config = ecn_node_config(values)
+        # the table's output delay is applied once; a later set of output_delay_s replaces it
+        self._values = {**values, 'delay_table': '',
+                        'output_delay_s': self.config.controller.output_delay_s}
+        self.models = ModelCache(self.config.models_dir or None)
+        chooser = None
+        if self.config.model == AUTO_MODEL:
+            chooser, policies = self._load_selector(self.config.selector)
+            model = self.models.get(chooser.current)
+        else:
+            model = self.models.get(self.config.model)
+        self.controller = EcnController(model.numpy_net, self.config.controller,
+                                        model_name=model.name)
+        if chooser is not None:
+            self.controller.choose_models_with(chooser, policies)
+        # loading takes most of a control period: every model a switch may name is loaded now
+        preloaded = self.models.preload()
+        self._prepared: tuple[dict, EcnNodeConfig, object] | None = None
+        #: Seconds the last parameter change held the executor (and so the control timer).
+        self.last_set_parameters_s = 0.0
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.mapper = JointMapper(self.config.joint_names)
         # reliable: a deep queue so bursts (fast replays, busy CPUs) are delayed, not dropped;
         # best effort: a short one, a controller should not work through a stale backlog
@@ -103,10 +101,65 @@ class EcnNode(Node):
         self.get_logger().info(
             f"model '{model.name}' from {model.path}, trigger={self.config.trigger}, "
             f'rate={self.config.rate_hz} Hz, delay_s={self.config.controller.delay_s}, '
-            f'max_torque={self.config.controller.max_torque_nm} N*m')
+            f'max_torque={self.config.controller.max_torque_nm} N*m; ready to switch to '
+            f'{preloaded}')
 
-    def _read_config(self) -> EcnNodeConfig:
-        return ecn_node_config(declare_and_read(self, PARAMETERS, ConfigError))
+    def _load_selector(self, selector: str) -> tuple[TerrainSelector, dict]:
+        """Load the terrain selector and every model it names (model name -> policy).
+
+        :raises ExoControllerError: the selector folder or one of its models is bad.
+        """
+        folder = selector or str(self.models.base / SELECTOR_FOLDER)
+        chooser = TerrainSelector.from_folder(folder)
+        policies = {name: self.models.get(name).numpy_net for name in chooser.model_names}
+        chooser.reset()
+        self.get_logger().info(f'model auto: terrain selector {folder} chooses among '
+                               f'{list(chooser.model_names)}, starting with {chooser.current}')
+        return chooser, policies
+
+    def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a parameter change and load what it needs; refuse it with the reason.
+
+        Runs in the executor (between control periods): a model is taken from the cache
+        filled at start, so only a folder not loaded before costs a load here.
+        """
+        start = time.perf_counter()
+        try:
+            changed = {p.name: p.value for p in params if p.name in ECN_NODE_SPEC}
+            values = {**self._values, **changed}
+            config = ecn_node_config(values)
+            model = None
+            if 'model' in changed and config.model == AUTO_MODEL:
+                model = self._load_selector(config.selector)
+            elif 'model' in changed:
+                model = self.models.get(config.model)
+            self._prepared = (values, config, model)
+            return SetParametersResult(successful=True)
+        except ExoControllerError as exc:
+            self._prepared = None
+            return SetParametersResult(successful=False, reason=str(exc))
+        finally:
+            self.last_set_parameters_s = time.perf_counter() - start
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Hand an accepted change to the controller; a model switch starts next period."""
+        if self._prepared is None:
+            return
+        values, config, model = self._prepared
+        self._prepared = None
+        self._values = values
+        self.config = config
+        if isinstance(model, tuple):  # auto: the selector switches from the next period on
+            self.controller.reconfigure(config.controller)
+            self.controller.choose_models_with(*model)
+            return
+        if model is not None:
+            self.controller.choose_models_with(None)
+            self.get_logger().info(f"switching to model '{model.name}' from {model.path} "
+                                   f'(blend {config.controller.switch_blend_s} s)')
+        self.controller.reconfigure(config.controller,
+                                    model.numpy_net if model is not None else None,
+                                    model.name if model is not None else None)
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
