@@ -23,16 +23,14 @@ import json
 import sys
 import time
 
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from exo_controller.core.discovery import apply_localhost_discovery_default
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.joint_map import JointMapper
+from exo_controller.ros.node_main import run_node
 from exo_controller.ros.parameters import declare_and_read
 from exo_eval.core.alignment import StreamAligner
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial_metadata
@@ -192,38 +190,15 @@ class EvaluatorNode(Node):
               f'(ended: {ended_by})', flush=True)
 
 
+def _finish_at_exit(node: EvaluatorNode, ended_by: str) -> int:
+    node.finish(ended_by)
+    return node.exit_code
+
+
 def main(args: list[str] | None = None) -> int:
     """Run evaluator_node until the trial ends or SIGINT/SIGTERM; see module doc for codes."""
-    apply_localhost_discovery_default()
-    rclpy.init(args=args)
-    try:
-        node = EvaluatorNode()
-    except ExoEvalError as exc:
-        print(f'evaluator_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    ended_by = 'shutdown'
-    try:
-        while rclpy.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        ended_by = 'SIGINT'
-    except ExternalShutdownException:
-        ended_by = 'shutdown (SIGTERM or SIGINT)'
-    except Exception:
-        # SIGINT/SIGTERM shut the context down while the loop was waiting or a callback ran:
-        # the wait set or a handle is then invalid; that is the shutdown, not an error
-        if rclpy.ok():
-            raise
-        ended_by = 'shutdown (SIGTERM or SIGINT)'
-    finally:
-        executor.shutdown()
-        node.finish(ended_by)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return node.exit_code
+    return run_node('evaluator_node', EvaluatorNode, (ExoEvalError,), args,
+                    done=lambda node: node.finished, at_exit=_finish_at_exit)
 
 
 if __name__ == '__main__':

@@ -21,15 +21,12 @@ import importlib
 import json
 import sys
 
-import rclpy
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import String
 
-from exo_controller.core.discovery import apply_localhost_discovery_default
-from exo_controller.ros.node_main import ends_at_shutdown
+from exo_controller.ros.node_main import run_node
 from exo_controller.ros.parameters import warn_undeclared
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.node_config import ParameterError, RecorderConfig
@@ -173,34 +170,15 @@ class RecorderNode(Node):
         return self.recorder.summary_line()
 
 
+def _close_at_exit(node: RecorderNode, ended_by: str) -> int:
+    print(f'recorder_node: {node.close()}', flush=True)
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
     """Run recorder_node until SIGINT/SIGTERM; exit 2 when the settings are bad."""
-    apply_localhost_discovery_default()
-    rclpy.init(args=args)
-    try:
-        node = RecorderNode()
-    except ExoEvalError as exc:
-        print(f'recorder_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        print('recorder_node: stopped while starting (bag closed, nothing recorded)',
-              flush=True)
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    summary = ''
-    try:
-        with ends_at_shutdown():
-            executor.spin()
-    finally:
-        summary = node.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    print(f'recorder_node: {summary}', flush=True)
-    return 0
+    return run_node('recorder_node', RecorderNode, (ExoEvalError,), args,
+                    at_exit=_close_at_exit)
 
 
 if __name__ == '__main__':

@@ -21,18 +21,15 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from exo_controller.core.discovery import apply_localhost_discovery_default
 from exo_controller.ros.parameters import declare_and_read
-from exo_controller.ros.node_main import ends_at_shutdown
+from exo_controller.ros.node_main import run_node
 from exo_controller.core.features import JOINT_NAMES
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial, stamps_ns
 from exo_eval.core.errors import ExoEvalError, InputFileError
@@ -199,29 +196,17 @@ class ReplayNode(Node):
                    for pub in (self.js_pub, self.moment_pub, self.status_pub))
 
 
+def _wait_for_acks_at_exit(node: ReplayNode, ended_by: str) -> int:
+    if ended_by == 'done':
+        node.wait_for_acks()
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
     """Run replay_node; exit 0 at the end of the bag, 2 on a bad bag or parameter."""
-    apply_localhost_discovery_default()
-    rclpy.init(args=args)
-    try:
-        node = ReplayNode()
-    except ExoEvalError as exc:
-        print(f'replay_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        with ends_at_shutdown():
-            while rclpy.ok() and not (node.done and node.exit_at_end):
-                executor.spin_once(timeout_sec=0.1)
-            if node.done:
-                node.wait_for_acks()
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('replay_node', ReplayNode, (ExoEvalError,), args,
+                    done=lambda node: node.done and node.exit_at_end,
+                    at_exit=_wait_for_acks_at_exit)
 
 
 if __name__ == '__main__':
