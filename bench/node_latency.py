@@ -34,6 +34,7 @@ from bench.common import (CLOCK_TICKS_PER_S, DomainLease, gait, group_cpu_ticks,
                           joint_state_msg, NodeProcess, progress, PythonNodeProcess, ros_env,
                           save_test_model, stamp_ns_of, wait_until)
 from bench.stats import cpu_percent, latency_summary_us, median, median_of_runs, ratio
+from exo_controller.core.stamps import set_stamp_ns
 
 NAMESPACES = ('ecn', 'relay')
 RUNS = 5
@@ -379,8 +380,7 @@ def _time_core(node, angle: np.ndarray, velocity: np.ndarray) -> dict:
         cmd = controller.step(JointSample(5_000_000_000 + k * 10_000_000, a, v), 0)
         t2 = time.perf_counter_ns()
         msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(cmd.stamp_ns),
-                                                                1_000_000_000)
+        set_stamp_ns(msg.header.stamp, cmd.stamp_ns)
         msg.name = names
         msg.effort = cmd.torque_nm.tolist()
         t3 = time.perf_counter_ns()

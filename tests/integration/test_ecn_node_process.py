@@ -15,6 +15,7 @@ from exo_controller.core.controller import ControllerConfig, EcnController, Join
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.model_io import load_model, save_model
 from exo_controller.core.network import make_network
+from exo_controller.core.stamps import stamp_to_ns
 from helpers.kinematics import schwartz_kinematics
 from helpers.messages import joint_state
 from helpers.ros_env import NodeProcess, ros_env, wait_for_subscribers, wait_until
@@ -112,7 +113,7 @@ def test_message_mode_matches_offline_core(tmp_path, ros_domain, probe, model_di
     for k in range(len(angle)):
         cmd = offline.step(JointSample(START_NS + k * 10_000_000, angle[k], velocity[k]))
         expected[cmd.stamp_ns] = cmd.torque_nm
-    got = {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec: np.array(m.effort)
+    got = {stamp_to_ns(m.header.stamp): np.array(m.effort)
            for m in probe.torques}
     # a watchdog zero (input stalled > watchdog_s on a loaded machine) carries the node's clock
     # as its stamp, far from the input stamps: it is zero and not a reply to an input

@@ -10,6 +10,7 @@ from __future__ import annotations
 import subprocess
 import time
 
+from exo_controller.core.stamps import set_stamp_ns, stamp_to_ns
 from helpers.ros_env import NodeProcess, ros_env, wait_for_subscribers, wait_until
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -25,7 +26,7 @@ MAX_LOSS_S = 1.0
 
 
 def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 def rosbags_stamps(bag) -> list[int]:
@@ -69,7 +70,7 @@ def publish_then_kill(domain_id: int, tmp_path, params: dict) -> tuple[list[int]
         for _ in range(int(PUBLISH_S * RATE_HZ)):
             msg = JointState(name=['hip_flexion_l'], position=[0.0])
             now_ns = time.time_ns()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now_ns, 1_000_000_000)
+            set_stamp_ns(msg.header.stamp, now_ns)
             pub.publish(msg)
             published.append(now_ns)
             t_next += 1.0 / RATE_HZ

@@ -21,13 +21,14 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 
+from exo_controller.core.stamps import stamp_to_ns
 from exo_eval.core.bags import read_trial, stamps_ns
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 def stamp_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 def read_rosbags(path) -> dict[str, list]:

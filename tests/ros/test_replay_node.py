@@ -15,6 +15,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from exo_controller.core.stamps import stamp_to_ns
 from exo_eval.core.bags import stamps_ns, write_trial
 from exo_eval.core.errors import InputFileError
 from exo_eval.core.synthetic import synthetic_trial
@@ -23,7 +24,7 @@ from exo_eval.ros.replay_node import ReplayNode
 
 
 def stamp_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 class Listener(Node):
@@ -40,7 +41,7 @@ class Listener(Node):
         self.create_subscription(JointState, 'biomech/joint_moments', self.moments.append,
                                  sensor_subscription_qos())
         self.create_subscription(Clock, '/clock', lambda m: self.clock.append(
-            m.clock.sec * 1_000_000_000 + m.clock.nanosec), 10)
+            stamp_to_ns(m.clock)), 10)
         self.create_subscription(String, 'replay/status',
                                  lambda m: self.status.append(json.loads(m.data)), STATUS_QOS)
 

@@ -33,6 +33,7 @@ from exo_controller.core.ecn_params import AUTO_MODEL, ECN_NODE_SPEC
 from exo_controller.core.errors import ConfigError, ExoControllerError
 from exo_controller.core.features import N_JOINTS
 from exo_controller.core.joint_map import JointMapper
+from exo_controller.core.stamps import set_stamp_ns, stamp_to_ns
 from exo_controller.core.model_cache import ModelCache
 from exo_controller.core.terrain_selector import TerrainSelector
 from exo_controller.core.node_config import ecn_node_config, EcnNodeConfig
@@ -165,7 +166,7 @@ class EcnNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _on_joint_state(self, msg: JointState) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         angle = self.mapper.select(msg.name, msg.position)
         velocity = self.mapper.select(msg.name, msg.velocity)
         if angle is None or velocity is None:
@@ -204,8 +205,7 @@ class EcnNode(Node):
 
     def _publish(self, command: TorqueCommand) -> None:
         msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(command.stamp_ns),
-                                                                1_000_000_000)
+        set_stamp_ns(msg.header.stamp, command.stamp_ns)
         msg.name = list(self.config.joint_names)
         msg.effort = command.torque_nm.tolist()
         self.torque_pub.publish(msg)

@@ -36,6 +36,7 @@ from rosbags.typesys import get_typestore, Stores
 import yaml
 
 from exo_controller.core.features import JOINT_NAMES, N_JOINTS, SAMPLE_PERIOD_NS, SAMPLE_RATE_HZ
+from exo_controller.core.stamps import split_ns, stamp_to_ns
 from exo_eval.core.cdr_joint_state import decode_uniform, decode_uniform_array
 from exo_eval.core.errors import InputFileError, OutputExistsError
 from exo_eval.core.mcap_scan import scan_channels
@@ -132,7 +133,7 @@ def _validate_for_writing(trial: Trial) -> None:
 
 def _joint_state(stamp_ns: int, position: np.ndarray, velocity: np.ndarray,
                  effort: np.ndarray) -> bytes:
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nanosec = split_ns(stamp_ns)
     msg = _JointState(header=_Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=''),
                       name=list(JOINT_NAMES), position=position, velocity=velocity,
                       effort=effort)
@@ -262,7 +263,7 @@ def _decode_topic(reader: Reader, path: Path, topic: str,
         if len(values) != N_JOINTS or (field == 'position' and len(msg.velocity) != N_JOINTS):
             raise InputFileError(path, 'wrong number of values', column=f'{topic}.{field}',
                                  expected=N_JOINTS, found=len(values))
-        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        stamps.append(stamp_to_ns(msg.header.stamp))
         rows.append(values)
         if field == 'position':
             velocities.append(msg.velocity)

@@ -23,6 +23,8 @@ from typing import Sequence
 
 import numpy as np
 
+from exo_controller.core.stamps import NS_PER_S
+
 _ENCAPSULATION_CDR_LE = b'\x00\x01'
 _HEADER_BYTES = 4
 
@@ -120,5 +122,5 @@ def decode_uniform_array(data: np.ndarray) -> JointStateBatch | None:
     for offset, count in arrays:
         block = data[:, offset:offset + 8 * count].copy()
         values.append(block.view('<f8').astype(np.float64).reshape(n, count))
-    return JointStateBatch(stamps_ns=sec * 1_000_000_000 + nanosec, names=names,
+    return JointStateBatch(stamps_ns=sec * NS_PER_S + nanosec, names=names,
                            position=values[0], velocity=values[1], effort=values[2])

@@ -30,6 +30,7 @@ from std_msgs.msg import String
 
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.joint_map import JointMapper
+from exo_controller.core.stamps import stamp_to_ns
 from exo_controller.ros.node_main import run_node
 from exo_controller.ros.parameters import declare_and_read
 from exo_eval.core.alignment import StreamAligner
@@ -59,10 +60,6 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'joint_names': (list(JOINT_NAMES), 'Names the streams use for hip_flexion_l, hip_flexion_r, '
                                        "knee_flexion_l, knee_flexion_r (ecn_node's joint_names)."),
 }
-
-
-def _stamp_ns(msg: JointState) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 class EvaluatorNode(Node):
@@ -114,20 +111,20 @@ class EvaluatorNode(Node):
         angle = self.mapper.select(msg.name, msg.position)
         velocity = self.mapper.select(msg.name, msg.velocity)
         if angle is not None and velocity is not None:
-            self.aligner.add_joint_state(_stamp_ns(msg), angle, velocity)
+            self.aligner.add_joint_state(stamp_to_ns(msg.header.stamp), angle, velocity)
             self._last_gt = self._last_message = time.monotonic()
 
     def _on_moment(self, msg: JointState) -> None:
         moment = self.mapper.select(msg.name, msg.effort)
         if moment is not None:
-            self.aligner.add_moment(_stamp_ns(msg), moment)
+            self.aligner.add_moment(stamp_to_ns(msg.header.stamp), moment)
             self._last_gt = self._last_message = time.monotonic()
 
     def _on_command(self, msg: JointState) -> None:
         torque = self.mapper.select(msg.name, msg.effort)
         self._last_message = time.monotonic()
         if torque is not None:
-            self.aligner.add_command(_stamp_ns(msg), torque)
+            self.aligner.add_command(stamp_to_ns(msg.header.stamp), torque)
 
     def _on_replay_status(self, msg: String) -> None:
         try:

@@ -31,6 +31,7 @@ from std_msgs.msg import String
 from exo_controller.ros.parameters import declare_and_read
 from exo_controller.ros.node_main import run_node
 from exo_controller.core.features import JOINT_NAMES
+from exo_controller.core.stamps import set_stamp_ns
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial, stamps_ns
 from exo_eval.core.errors import ExoEvalError, InputFileError
 from exo_eval.core.node_config import ParameterError, ReplayConfig
@@ -60,10 +61,6 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'exit_at_end': (True, 'Exit 0 at the end of the bag (not looping) once reliable '
                           'subscribers acknowledged everything; false keeps the node alive.'),
 }
-
-
-def _set_stamp(msg, stamp_ns: int) -> None:
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
 
 
 class ReplayNode(Node):
@@ -153,14 +150,14 @@ class ReplayNode(Node):
             self._start_ns = start_ns
         for sample in batch:
             js, moment = self._js_msgs[sample.index], self._moment_msgs[sample.index]
-            _set_stamp(js, sample.stamp_ns)
-            _set_stamp(moment, sample.stamp_ns)
+            set_stamp_ns(js.header.stamp, sample.stamp_ns)
+            set_stamp_ns(moment.header.stamp, sample.stamp_ns)
             self.js_pub.publish(js)
             self.moment_pub.publish(moment)
         self.published += len(batch)
         if batch and self.clock_pub is not None:
             clock = ClockMsg()
-            clock.clock.sec, clock.clock.nanosec = divmod(batch[-1].stamp_ns, 1_000_000_000)
+            set_stamp_ns(clock.clock, batch[-1].stamp_ns)
             self.clock_pub.publish(clock)
         if self.schedule.finished:
             self._finish()

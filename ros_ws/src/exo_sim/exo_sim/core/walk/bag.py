@@ -18,6 +18,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
+from exo_controller.core.stamps import split_ns
 from exo_sim.core.errors import ExoSimError
 from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.walk.runner import StepRecord
@@ -33,7 +34,7 @@ _HK = [LEG_JOINTS.index(j) for j in EXO_JOINTS]
 
 
 def _msg(stamp_ns: int, position, velocity, effort) -> bytes:
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nanosec = split_ns(stamp_ns)
     empty = np.zeros(0)
     msg = _JointState(header=_Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=''),
                       name=list(EXO_JOINTS),
