@@ -93,6 +93,17 @@ def test_muscle_map_equals_mujoco_actuator_torque(median):
     muscle_qfrc = d.qfrc_actuator.copy()
     muscle_qfrc[median.dadr[:4]] -= d.actuator_force[median.exo_ids]  # exo ctrl is 0 anyway
     np.testing.assert_allclose(jac.T @ muscle_qfrc, big_l @ a + b, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(median.leg_torque(q, muscle_qfrc), jac.T @ muscle_qfrc,
+                               rtol=1e-12, atol=1e-12)
+    # standing on the ground: both feet carry about the body weight after settling
+    mujoco.mj_resetData(m, d)
+    mujoco.mj_kinematics(m, d)
+    d.qpos[median.root_qadr[1]] -= median.lowest_foot_z(d)
+    d.qpos[median.root_qadr[2]] = 0.0
+    for _ in range(100):
+        mujoco.mj_step(m, d)
+    grf = median.foot_normal_forces(d)
+    assert np.all(grf > 50.0) and grf.sum() < 3.0 * 9.81 * median.mass_kg
 
 
 def test_exo_torque_flexes_knee_and_hip_with_positive_sensed_angles(median):

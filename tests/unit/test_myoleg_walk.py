@@ -57,3 +57,39 @@ def test_planar_walk_reports_the_planar_human():
     assert s['human_model'] == 'planar' and s['muscle_count'] == 0
     assert s['effort'] == {'activation_sq_mean': None}
     assert np.isfinite(s['time_walked_s'])
+
+
+def _gl_or_skip():
+    from exo_sim.core.sim.myoleg_render import check_gl, RenderError
+    try:
+        check_gl()
+    except RenderError as err:
+        pytest.skip(f'no offscreen GL here: {err}')
+
+
+@pytest.mark.skipif(not (MCN / 'model_card.json').is_file(), reason='no MyoLeg MCN')
+def test_video_gif_and_snapshots_are_written(tmp_path):
+    _gl_or_skip()
+    from PIL import Image
+    video = tmp_path / 'walk.gif'
+    assert _run(['walk', '--human', 'myoleg', '--speed', '1.2', '--duration', '0.1',
+                 '--video', str(video), '--out', str(tmp_path / 'o')]) == 0
+    with Image.open(video) as gif:
+        assert gif.n_frames >= 2 and gif.size == (320, 320)
+    with Image.open(tmp_path / 'walk_snapshots.png') as strip:
+        assert strip.size[1] == 320 and strip.size[0] >= 640
+        assert np.asarray(strip).std() > 5.0  # a picture, not a blank frame
+
+
+def test_an_unknown_gl_platform_is_a_clear_error(monkeypatch):
+    from exo_sim.core.sim.myoleg_render import check_gl, RenderError
+    monkeypatch.setenv('MUJOCO_GL', 'osmesa')
+    try:
+        import mujoco.osmesa  # noqa: F401
+        from mujoco.osmesa import GLContext
+        GLContext(8, 8).free()
+    except Exception:
+        with pytest.raises(RenderError, match='MUJOCO_GL=osmesa'):
+            check_gl()
+    else:
+        pytest.skip('OSMesa works here')

@@ -31,6 +31,9 @@ def add_parser(sub) -> None:
                    'myoleg (myo-sim 80-muscle legs, reference-tracking controller + MCN)')
     p.add_argument('--mcn', default=None,
                    help='MyoLeg MCN folder for --human myoleg (default models/mcn_myoleg)')
+    p.add_argument('--video', default=None,
+                   help='--human myoleg: write an animated GIF of the walk (offscreen MuJoCo '
+                   'rendering, MUJOCO_GL=egl or osmesa) and <name>_snapshots.png')
     p.add_argument('--out', required=True, help='output folder')
     p.set_defaults(func=run)
     t = sub.add_parser('walk-table', help='walk every body x speed x slope of the issue table')
@@ -176,5 +179,28 @@ def _run_myoleg(config, args, progress):
                           '(give --mcn)')
     print('exo-sim walk: MyoLeg human with a reference-tracking controller (no trained HCN '
           'yet); it falls within about a second', file=sys.stderr)
-    return run_myoleg_walk(config, args.duration, mcn=load_myoleg_mcn(folder), ecn=args.ecn,
-                           progress=progress)
+    mcn = load_myoleg_mcn(folder)
+    if not args.video:
+        return run_myoleg_walk(config, args.duration, mcn=mcn, ecn=args.ecn,
+                               progress=progress)
+    from exo_sim.core.sim.myoleg_render import FrameRecorder, save_animation, save_strip
+    video = Path(args.video)
+    if video.suffix.lower() != '.gif':
+        raise ExoSimError(f'--video {video}: the animation is written as .gif')
+    frames: dict = {}
+    every = 4  # 25 frames per simulated second at 100 Hz control
+
+    def capture(runner) -> None:
+        if 'rec' not in frames:
+            frames['rec'] = FrameRecorder(runner.sim.model, runner.sim.body.root_body)
+        if int(round(runner.time_s / runner.config.control_dt_s)) % every == 0:
+            frames['rec'].capture(runner.sim.data)
+
+    result = run_myoleg_walk(config, args.duration, mcn=mcn, ecn=args.ecn, progress=progress,
+                             after_step=capture)
+    rec = frames['rec']
+    video.parent.mkdir(parents=True, exist_ok=True)
+    save_animation(rec.frames, video, fps=1.0 / (every * config.control_dt_s))
+    save_strip(rec.frames, video.with_name(video.stem + '_snapshots.png'))
+    rec.close()
+    return result

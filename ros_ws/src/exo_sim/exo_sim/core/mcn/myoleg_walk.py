@@ -32,7 +32,8 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from exo_sim.core.mcn.network import NumpyMcn
+from exo_sim.core.mcn.network import ANGLE_SCALE_RAD, NumpyMcn, TORQUE_SCALE_NM, \
+    VELOCITY_SCALE_RAD_S
 from exo_sim.core.mcn.walk import muscle_summary
 from exo_sim.core.sim.delay import DelayLine
 from exo_sim.core.sim.model_builder import BIO_LIMIT_PER_KG, EXO_JOINTS, EXO_MAX_TORQUE_NM, \
@@ -161,6 +162,8 @@ class MyoLegHumanSim:
                 'activation': np.zeros(nm), 'clipped': np.zeros(6),
                 'activation_sq_sum': np.zeros(1)}
         dt = self.options.physics_dt_s
+        x = np.empty(18)
+        torque_in = 1.0 / (TORQUE_SCALE_NM * b.strength)
         (_, _, pitch), (vx, _, pitch_rate) = self.root_state()
         bias = controller.torque_bias(self.time_s, pitch, pitch_rate, vx, self._grf)
         for i in range(self.n_substeps):
@@ -169,7 +172,11 @@ class MyoLegHumanSim:
             raw = controller.desired_torque(bias, q, qd)
             raw[_EXO_IN_LEG] -= exo
             des = np.clip(raw, -self.limit_nm, self.limit_nm)
-            a = self.mcn(q, qd, des, b.strength)
+            # the MCN's input (network.mcn_inputs) written into one buffer
+            x[:6] = q * (1.0 / ANGLE_SCALE_RAD)
+            x[6:12] = qd * (1.0 / VELOCITY_SCALE_RAD_S)
+            x[12:] = des * torque_in
+            a = self.mcn.forward_inputs(x)
             if b.act_adr is not None:
                 if self._fresh:
                     d.act[b.act_adr] = a
@@ -179,10 +186,10 @@ class MyoLegHumanSim:
                 d.ctrl[b.muscle_ids] = a
             self._fresh = False
             d.ctrl[b.exo_ids] = exo
-            jac = b.task_jacobian(q)
             mujoco.mj_step(m, d)
-            # qfrc_actuator and act are those of the pre-step state (forward of mj_step)
-            bio = jac.T @ d.qfrc_actuator
+            # qfrc_actuator and act are those of the pre-step state (forward of mj_step);
+            # q is a copy of the pre-step angles
+            bio = b.leg_torque(q, d.qfrc_actuator)
             bio[_EXO_IN_LEG] -= exo
             act = d.act[b.act_adr] if b.act_adr is not None else a
             sums['bio_nm'] += bio
@@ -223,6 +230,8 @@ class MyoLegRunner:
                                                       self.sim.body.mass_kg, gains)
         self._exo_cmd = np.zeros(len(EXO_JOINTS))
         self.fell = False
+        #: called with the runner after every control step (e.g. to render frames)
+        self.after_step: Callable[['MyoLegRunner'], None] | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -261,6 +270,8 @@ class MyoLegRunner:
         self.fell = self.sim.fallen()
         (x, _, _), (vx, _, _) = self.sim.root_state()
         q, qd = self.joint_state()
+        if self.after_step is not None:
+            self.after_step(self)
         total = out['bio_nm'].copy()
         total[_EXO_IN_LEG] += out['exo_nm']
         return MyoLegStepRecord(
@@ -295,11 +306,13 @@ class MyoLegWalkResult:
 def run_myoleg_walk(config: WalkConfig, duration_s: float, *, mcn: NumpyMcn,
                     ecn: str | None = None, gains: TrackingGains = TrackingGains(),
                     compensate_activation: bool = True,
-                    progress: Callable[[float, float], None] | None = None
+                    progress: Callable[[float, float], None] | None = None,
+                    after_step: Callable[[MyoLegRunner], None] | None = None
                     ) -> MyoLegWalkResult:
     """Walk the MyoLeg human for ``duration_s`` simulated seconds or until it falls.
 
     :param ecn: ECN model name or folder in the loop (as ``exo-sim walk``); None = exo off.
+    :param after_step: called with the runner after every control step (frames).
     :returns: ``exo-sim walk``'s summary fields plus ``human_model``, ``muscle_count``,
         ``effort``, ``muscle`` (tracking per joint, activations), ``human_controller``.
     """
@@ -307,6 +320,7 @@ def run_myoleg_walk(config: WalkConfig, duration_s: float, *, mcn: NumpyMcn,
     from exo_sim.core.walk.walk import drive_walk, walk_summary
     runner = MyoLegRunner(config, mcn, gains=gains,
                           compensate_activation=compensate_activation)
+    runner.after_step = after_step
     records, wall, ecn_info = drive_walk(runner, duration_s, ecn=ecn, progress=progress)
     summary = walk_summary(runner, records, wall, duration_s=duration_s, policy=None,
                            ecn_info=ecn_info, extra={

@@ -317,6 +317,16 @@ class MyoLegModel:
         self.foot_geoms = [np.array([m.geom(g).id for g in FOOT_GEOMS[s]]) for s in ('l', 'r')]
         self.floor_geom = m.geom('floor').id
         self._couplings = self._knee_couplings()
+        # the couplings as arrays, for the per-step leg torque (:meth:`leg_torque`)
+        self._c_col = np.array([c[0] for c in self._couplings], dtype=int)
+        self._c_dof = np.array([c[2] for c in self._couplings], dtype=int)
+        self._c_coef = np.array([c[3] for c in self._couplings]).reshape(-1, 5)
+        self._c_sum = np.zeros((6, len(self._couplings)))
+        self._c_sum[self._c_col, np.arange(len(self._couplings))] = 1.0
+        # geom id -> 0 (left foot), 1 (right foot), -1 (other)
+        self._foot_side = np.full(m.ngeom, -1, dtype=int)
+        for side, ids in enumerate(self.foot_geoms):
+            self._foot_side[ids] = side
         if options.sagittal:
             self.root_qadr = np.array([m.joint(j).qposadr[0] for j in SAGITTAL_ROOT_JOINTS])
             self.root_dadr = np.array([m.joint(j).dofadr[0] for j in SAGITTAL_ROOT_JOINTS])
@@ -381,6 +391,13 @@ class MyoLegModel:
             jac[da, col] = c[1] + x * (2 * c[2] + x * (3 * c[3] + x * 4 * c[4]))
         return jac
 
+    def leg_torque(self, angles_rad: np.ndarray, qfrc: np.ndarray) -> np.ndarray:
+        """Return ``task_jacobian(angles).T @ qfrc`` (6,), N*m, without building the matrix."""
+        x = angles_rad[self._c_col]
+        c = self._c_coef
+        deriv = c[:, 1] + x * (2 * c[:, 2] + x * (3 * c[:, 3] + x * 4 * c[:, 4]))
+        return qfrc[self.dadr] + self._c_sum @ (deriv * qfrc[self._c_dof])
+
     def muscle_map(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Compute the affine map at the state of ``d``: leg torques ``tau = L a + b``, N*m.
 
@@ -430,13 +447,11 @@ class MyoLegModel:
         res[:] = 0.0
         if d.ncon == 0:
             return res
-        geoms = d.contact.geom  # (ncon, 2)
+        side = self._foot_side[d.contact.geom].max(axis=1)  # (ncon,)
         f6 = np.zeros(6)
-        for side in (0, 1):
-            hit = np.isin(geoms, self.foot_geoms[side]).any(axis=1)
-            for i in np.flatnonzero(hit):
-                mujoco.mj_contactForce(self.model, d, int(i), f6)
-                res[side] += f6[0]
+        for i in np.flatnonzero(side >= 0):
+            mujoco.mj_contactForce(self.model, d, int(i), f6)
+            res[side[i]] += f6[0]
         return res
 
 
