@@ -103,11 +103,53 @@ def loop_durations_ns(mode: str, steps: int) -> list[int]:
     return durations
 
 
+def step_parts_us(steps: int = 3000) -> dict:
+    """Median time of each part of one step in a hot loop, us (this tree's modules).
+
+    The parts are timed one after another on the same inputs (not inside ``step``), so their sum
+    differs from a step by the controller's own bookkeeping (delay line, command, watchdog).
+    """
+    import numpy as np
+    from exo_controller.core.features import feature_buffer, joint_values, values_in_range
+    from exo_controller.core.history import KinematicsHistory
+    from exo_controller.core.network import make_network, NumpyEcn
+    from exo_controller.core.safety import clamp_torque_values
+    net = NumpyEcn(make_network(11).state_dict())
+    history = KinematicsHistory()
+    features = feature_buffer(0.025)
+    angle, velocity = gait(steps)
+    clock = time.perf_counter_ns
+    parts: dict[str, list[int]] = {'joint_values_x2_and_range': [], 'history_push': [],
+                                   'write_window': [], 'network_forward_one': [],
+                                   'clamp_and_command_array': []}
+    for k in range(steps):
+        a_row, v_row = np.array(angle[k]), np.array(velocity[k])
+        t0 = clock()
+        a, v = joint_values(a_row), joint_values(v_row)
+        values_in_range(a, v)
+        t1 = clock()
+        history.push_values(10_000_000_000 + k * 10_000_000, a, v)
+        t2 = clock()
+        history.write_window(features)
+        t3 = clock()
+        normalized = net.forward_one(features)
+        t4 = clock()
+        np.array(clamp_torque_values(normalized.tolist(), 50.0))
+        t5 = clock()
+        if k >= WARMUP_STEPS:
+            for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+                parts[key].append(dt)
+    return {key: round(percentile(v, 50) / 1e3, 2) for key, v in parts.items()}
+
+
 def _loop_in_process(mode: str, steps: int, pythonpath_first: Path | None) -> list[int]:
     argv = [sys.executable, '-m', 'bench.controller_step', '--worker', mode, '--steps',
             str(steps)]
-    done = subprocess.run(argv, cwd=REPO_ROOT, env=_env(pythonpath_first), check=True,
+    done = subprocess.run(argv, cwd=REPO_ROOT, env=_env(pythonpath_first),
                           capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv[1:])} exited {done.returncode}: "
+                           f'{done.stderr.strip()[-600:]}')
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -184,6 +226,7 @@ def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PAC
                          f"p50 {_summary(values)['p50']} us, p99 {_summary(values)['p99']} us")
     detail = {v: {p: {**_summary(pooled[v][p]), 'p50_per_round': per_round[v][p]}
                   for p in places} for v in variants}
+    detail['current']['hot_parts_p50_us'] = step_parts_us()
     current = detail['current']
     shutil.rmtree(tmp, ignore_errors=True)
     return {

@@ -189,6 +189,7 @@ def markdown(results: dict) -> str:
     lat = results.get('node_latency') or {}
     tim = results.get('timer') or {}
     train = results.get('training_steps_per_s') or {}
+    step = results.get('controller_step_us') or {}
     skipped = {**results.get('skipped', {}), **results.get('failed', {})}
 
     def note(key: str, text: str = '') -> str:
@@ -218,6 +219,9 @@ def markdown(results: dict) -> str:
          '10 ms', note('timer', '100 Hz, live input')),
         ('timer mode CPU (ecn_node process)', _fmt(tim.get('cpu_percent'), ' %'), '',
          note('timer', '% of one core')),
+        ('EcnController.step in ecn_node at 100 Hz, p50 / p99',
+         f"{_fmt(step.get('p50'), ' us')} / {_fmt(step.get('p99'), ' us')}", '<= 50 / 150 us',
+         note('controller_step_us', _step_note(results))),
         ('replay -> ecn_node -> evaluator, max loss-free rate',
          _fmt(results.get('replay_max_rate'), 'x'), '>= 20x',
          note('replay_max_rate', _replay_note(results))),
@@ -285,6 +289,18 @@ def _notes(results: dict) -> str:
     if not notes:
         return ''
     return '\nNotes:\n\n' + '\n'.join(f'- {n}' for n in notes) + '\n'
+
+
+def _step_note(results: dict) -> str:
+    detail = results.get('controller_step_detail') or {}
+    if not detail:
+        return ''
+    cur, base = detail['current'], detail['baseline']
+    loads = detail.get('load_average_1m_per_run') or [0]
+    return (f"hot loop {cur['hot']['p50']} us p50 (target <= 15); baseline "
+            f"{detail['baseline_commit']} in the same run: {base['in_node_100hz']['p50']} / "
+            f"{base['in_node_100hz']['p99']} us in the node, {base['hot']['p50']} us hot; "
+            f'load average {min(loads)}-{max(loads)}')
 
 
 def _training_note(results: dict) -> str:
