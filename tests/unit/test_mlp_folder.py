@@ -14,6 +14,7 @@ from exo_controller.core.mlp_folder import environment_versions, load_mlp_folder
 from exo_controller.core.model_io import load_model, save_model
 from exo_controller.core.network import make_network
 from exo_sim.core.errors import ExoSimError, McnFileError, PolicyFileError
+from exo_sim.core.mcn.myoleg_mcn import load_myoleg_mcn
 from exo_sim.core.mcn.network import load_mcn
 from exo_sim.core.hcn.policy import CARD_FILE as POLICY_CARD, load_policy, save_policy, WalkPolicy
 
@@ -29,6 +30,8 @@ def _committed_folders():
             folders.append((card.parent, load_policy))
         elif card.parent.name == 'mcn':
             folders.append((card.parent, load_mcn))
+        elif card.parent.name == 'mcn_myoleg':
+            folders.append((card.parent, load_myoleg_mcn))
         else:
             folders.append((card.parent, load_model))
     return folders
@@ -44,8 +47,8 @@ def _policy(seed=0):
 
 def test_every_committed_card_carries_the_digest_of_its_weights():
     folders = _committed_folders()
-    # 5 ECNs, the MCN, the human policy and the 7 of the pool
-    assert len(folders) == 14
+    # 5 ECNs, the MCN, the MyoLeg MCN, the human policy and the 7 of the pool
+    assert len(folders) == 15
     with warnings.catch_warnings():
         warnings.simplefilter('error', UnverifiedWeightsWarning)
         for folder, loader in folders:
