@@ -79,8 +79,12 @@ def _env(pythonpath_first: Path | None, base: dict | None = None) -> dict:
     return env
 
 
-def loop_durations_ns(mode: str, steps: int) -> list[int]:
-    """Time ``steps`` controller steps in this process (``mode``: hot or paced_100hz)."""
+def loop_durations_ns(mode: str, steps: int) -> dict[str, list[int]]:
+    """Time ``steps`` controller steps in this process (``mode``: hot or paced_100hz).
+
+    :returns: ``wall`` (perf_counter) and ``cpu`` (this thread's CPU time, which leaves out
+        time the thread was preempted; its clock read itself adds about 1 us) per step, ns.
+    """
     import numpy as np
     from exo_controller.core.controller import ControllerConfig, EcnController, JointSample
     from exo_controller.core.network import make_network, NumpyEcn
@@ -88,8 +92,8 @@ def loop_durations_ns(mode: str, steps: int) -> list[int]:
     angle, velocity = gait(steps)
     samples = [JointSample(10_000_000_000 + k * 10_000_000, np.array(angle[k]),
                            np.array(velocity[k])) for k in range(steps)]
-    clock = time.perf_counter_ns
-    durations = []
+    clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
+    durations, cpu = [], []
     next_tick = clock()
     for sample in samples:
         if mode == 'paced_100hz':
@@ -97,10 +101,13 @@ def loop_durations_ns(mode: str, steps: int) -> list[int]:
             pause_ns = next_tick - clock()
             if pause_ns > 0:
                 time.sleep(pause_ns / 1e9)
+        c0 = cpu_clock()
         t0 = clock()
         controller.step(sample, sample.stamp_ns)
-        durations.append(clock() - t0)
-    return durations
+        t1 = clock()
+        cpu.append(cpu_clock() - c0)
+        durations.append(t1 - t0)
+    return {'wall': durations, 'cpu': cpu}
 
 
 def step_parts_us(steps: int = 3000) -> dict:
@@ -142,7 +149,8 @@ def step_parts_us(steps: int = 3000) -> dict:
     return {key: round(percentile(v, 50) / 1e3, 2) for key, v in parts.items()}
 
 
-def _loop_in_process(mode: str, steps: int, pythonpath_first: Path | None) -> list[int]:
+def _loop_in_process(mode: str, steps: int, pythonpath_first: Path | None
+                     ) -> dict[str, list[int]]:
     argv = [sys.executable, '-m', 'bench.controller_step', '--worker', mode, '--steps',
             str(steps)]
     done = subprocess.run(argv, cwd=REPO_ROOT, env=_env(pythonpath_first),
@@ -206,6 +214,7 @@ def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PAC
                 'current': None}
     places = ('hot', 'paced_100hz', 'in_node_100hz')
     pooled = {v: {p: [] for p in places} for v in variants}
+    pooled_cpu = {v: {p: [] for p in places[:2]} for v in variants}
     per_round = {v: {p: [] for p in places} for v in variants}
     loads = []
     for r in range(rounds):
@@ -218,7 +227,9 @@ def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PAC
                     values = node_durations_ns(node_steps, path, tmp)
                 else:
                     steps = hot_steps if place == 'hot' else paced_steps
-                    values = _loop_in_process(place, steps, path)
+                    both = _loop_in_process(place, steps, path)
+                    values = both['wall']
+                    pooled_cpu[variant][place] += both['cpu'][WARMUP_STEPS:]
                 values = values[WARMUP_STEPS:]
                 pooled[variant][place] += values
                 per_round[variant][place].append(_summary(values)['p50'])
@@ -226,6 +237,10 @@ def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PAC
                          f"p50 {_summary(values)['p50']} us, p99 {_summary(values)['p99']} us")
     detail = {v: {p: {**_summary(pooled[v][p]), 'p50_per_round': per_round[v][p]}
                   for p in places} for v in variants}
+    for v in variants:
+        for p in places[:2]:
+            cpu = _summary(pooled_cpu[v][p])
+            detail[v][p].update(cpu_p50=cpu['p50'], cpu_p99=cpu['p99'])
     detail['current']['hot_parts_p50_us'] = step_parts_us()
     current = detail['current']
     shutil.rmtree(tmp, ignore_errors=True)
@@ -239,7 +254,8 @@ def run(rounds: int = ROUNDS, hot_steps: int = HOT_STEPS, paced_steps: int = PAC
             'rounds': rounds,
             'load_average_1m_per_run': loads,
             'targets_us': TARGETS_US,
-            'note': 'us per EcnController.step; pooled over rounds after '
+            'note': 'us per EcnController.step (wall; cpu_* = thread CPU time, without '
+                    'preemption); pooled over rounds after '
                     f'{WARMUP_STEPS} warm-up steps per run; A/B alternating, one process each',
         },
     }
@@ -253,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rounds', type=int, default=ROUNDS)
     args = parser.parse_args(argv)
     if args.worker:
-        print(json.dumps(loop_durations_ns(args.worker, args.steps)))
+        print(json.dumps(loop_durations_ns(args.worker, args.steps)))  # one line, parsed
         return 0
     print(json.dumps(run(rounds=args.rounds), indent=2))
     return 0
