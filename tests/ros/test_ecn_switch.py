@@ -167,3 +167,49 @@ def test_an_unseen_folder_is_loaded_and_validated_on_set(rig, tmp_path):
     assert r.node.models.loads == loads + 1
     print(f'loading an unseen model held the executor '
           f'{r.node.last_set_parameters_s * 1e3:.3f} ms')
+
+
+def test_model_auto_runs_the_selector_like_the_offline_path(rig, tmp_path):
+    from exo_controller.core.terrain_selector import (DEFAULT_MODEL_NAMES, SelectionConfig,
+                                                      STRIDE_FEATURES, save_selector)
+    from exo_eval.core.auto_select import predict_auto_nm_arrays
+    from exo_controller.core.terrain_selector import TerrainSelector
+    folder = tmp_path / 'models'
+    folder.mkdir()
+    for name in DEFAULT_MODEL_NAMES:
+        (folder / name).symlink_to(default_models_dir() / name)
+    n_features = len(STRIDE_FEATURES)
+    bias = np.where(np.array(DEFAULT_MODEL_NAMES) == 'ecn_incline_5', 10.0, 0.0)
+    save_selector(folder / 'terrain_selector', model_names=DEFAULT_MODEL_NAMES,
+                  mean=np.zeros(n_features), scale=np.ones(n_features),
+                  layers=[(np.zeros((5, n_features)), bias)],
+                  config=SelectionConfig(hysteresis_strides=2), training={'command': 'test'})
+    r = rig(model='auto', models_dir=str(folder))
+    assert r.node.controller.model_name == 'ecn_level'
+    offline = predict_auto_nm_arrays(TerrainSelector.from_folder(folder / 'terrain_selector'),
+                                     {n: load_model(folder / n) for n in DEFAULT_MODEL_NAMES},
+                                     r.angle, r.velocity)
+    assert offline.switches == 1
+    stop = offline.switch_samples[0] + 60
+    r.feed(0, stop)
+    np.testing.assert_allclose(r.torques()[3:stop], offline.torque_nm[3:stop], rtol=0, atol=1e-6)
+    assert r.node.controller.model_name == 'ecn_incline_5'
+
+
+def test_model_auto_without_a_selector_is_refused(rig, tmp_path):
+    folder = tmp_path / 'models'
+    folder.mkdir()
+    (folder / 'ecn_level').symlink_to(default_models_dir() / 'ecn_level')
+    r = rig(models_dir=str(folder))
+    [result] = r.set(model='auto')
+    assert not result.successful and 'terrain_selector' in result.reason, result.reason
+    assert r.node.controller.model_name == 'ecn_level'
+
+
+def test_model_auto_at_start_without_a_selector_stops_the_node(rclpy_init, tmp_path):
+    from exo_controller.core.errors import ModelError
+    folder = tmp_path / 'models'
+    folder.mkdir()
+    with pytest.raises(ModelError, match='terrain_selector'):
+        EcnNode(parameter_overrides=[Parameter('model', value='auto'),
+                                     Parameter('models_dir', value=str(folder))])
