@@ -1,8 +1,9 @@
 """Shared pieces of the benchmarks: repository paths, node processes, test models, a ROS probe.
 
-Node processes and ROS isolation come from ``tests/helpers/ros_env.py`` (one implementation
-for tests and benchmarks): each benchmark holds its own ROS_DOMAIN_ID, nodes run in their own
-session with localhost-only discovery and are stopped by process group.
+Node processes and ROS isolation come from :mod:`exo_eval.launch` (one implementation for
+tests and benchmarks): each benchmark holds its own ROS_DOMAIN_ID, nodes run in their own
+session with localhost-only discovery and are stopped by process group. Messages are built by
+:mod:`exo_eval.ros.messages`, stamps read by :mod:`exo_controller.core.stamps`.
 """
 
 from __future__ import annotations
@@ -15,18 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_controller.core.stamps import stamp_to_ns
+from exo_eval.launch import DomainLease, NodeProcess, ros_args, ros_env, wait_until  # noqa: F401
+from exo_eval.ros.messages import joint_state as joint_state_msg  # noqa: F401
+
+from bench.stats import parse_proc_stat
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
-if str(REPO_ROOT / 'tests') not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT / 'tests'))
-
-from helpers.kinematics import schwartz_kinematics  # noqa: E402,F401
-from helpers.messages import joint_state as joint_state_msg  # noqa: E402,F401
-from helpers.messages import stamp_ns_of  # noqa: E402,F401
-from helpers.ros_env import (DomainLease, NodeProcess, ros_args, ros_env,  # noqa: E402,F401
-                             wait_until)
-
-from bench.stats import parse_proc_stat  # noqa: E402
-
 CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
 
 
@@ -85,10 +81,20 @@ def group_cpu_ticks(pgid: int) -> int:
     return total
 
 
+def stamp_ns_of(msg) -> int:
+    """Return header.stamp of a message in integer ns."""
+    return stamp_to_ns(msg.header.stamp)
+
+
 def gait(n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """(angle (N, 4) rad, velocity (N, 4) rad/s) of normative gait at 100 Hz, in range."""
-    _, angle, velocity = schwartz_kinematics(n_samples / 100.0)
-    return angle, velocity
+    """(angle (N, 4) rad, velocity (N, 4) rad/s) of normative gait at 100 Hz, in range.
+
+    The Schwartz 2008 free-speed mean cycle (shipped in data/schwartz2008) tiled at a 1 s
+    stride, right leg half a cycle behind.
+    """
+    from exo_eval.core.normative import normative_cycle, tile_cycle
+    _, angle, velocity, _ = tile_cycle(normative_cycle('Free'), 1.0, n_samples / 100.0)
+    return angle[:n_samples], velocity[:n_samples]
 
 
 def progress(text: str) -> None:

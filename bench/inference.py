@@ -8,11 +8,12 @@ All forms use one thread (as the node does) and float64 weights (as stored).
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 
-from bench.stats import median, ratio
+from bench.stats import median, min_median_max, ratio
 
 ROUNDS = 15
 CALLS_PER_ROUND = 2000
@@ -51,6 +52,7 @@ def run(rounds: int = ROUNDS, calls: int = CALLS_PER_ROUND) -> dict:
     outputs = {name: np.stack([f(x) for x in inputs]) for name, f in forms.items()}
     max_diff = max(float(np.max(np.abs(out - outputs['numpy']))) for out in outputs.values())
     per_round: dict[str, list[float]] = {name: [] for name in forms}
+    load_before = os.getloadavg()[0]
     x = inputs[0].copy()
     for name, f in forms.items():  # warm-up (TorchScript profiles its first calls)
         for _ in range(200):
@@ -64,6 +66,7 @@ def run(rounds: int = ROUNDS, calls: int = CALLS_PER_ROUND) -> dict:
                 f(x)
             per_round[name].append((time.perf_counter_ns() - t0) / calls / 1e3)
     us = {name: round(median(v), 2) for name, v in per_round.items()}
+    load = [round(load_before, 2), round(os.getloadavg()[0], 2)]
     fastest = min(us, key=us.get)
     return {
         'inference_us': us,
@@ -73,4 +76,6 @@ def run(rounds: int = ROUNDS, calls: int = CALLS_PER_ROUND) -> dict:
         'inference_numpy_speedup_vs_eager': round(ratio(us['torch_eager'], us['numpy']), 2),
         'inference_settings': {'rounds': rounds, 'calls_per_round': calls, 'threads': 1,
                                'dtype': 'float64'},
+        'inference_spread_us': {name: min_median_max(v, 2) for name, v in per_round.items()},
+        'inference_load_average_1m': {'min': min(load), 'max': max(load)},
     }

@@ -1,17 +1,22 @@
 """ecn_node (message mode) round trip against a bare relay, measured in the same run.
 
-Both nodes run as processes in one ROS domain, in namespaces ``/ecn`` and ``/relay``: ecn_node
-with ``ros2 run exo_controller ecn_node``, the relay (:mod:`bench.relay_node`) with
-``python -m bench.relay_node``, both inheriting the same environment. One probe process publishes
-``joint_states`` (normative gait, 100 Hz stamps) to each node in turn, every 5 ms, so each node
-gets a 100 Hz stream and the two never compete for the CPU in the same instant, and stamps the
+The nodes run as processes in one ROS domain, in namespaces ``/ecn``, ``/ecn_single`` and
+``/relay``: ecn_node with ``ros2 run exo_controller ecn_node`` on its default executor (the
+EventsExecutor of :mod:`exo_controller.ros.node_main`) and again with
+``EXO_ROS_EXECUTOR=single`` (the SingleThreadedExecutor: the "before" of the same run), the
+bare relay (:mod:`bench.relay_node`, single-threaded ``rclpy.spin``) with
+``python -m bench.relay_node``, all inheriting the same environment. One probe process publishes
+``joint_states`` (normative gait, 100 Hz stamps) to each node in turn, one every 10/3 ms in a
+rotating order, so each node gets a 100 Hz stream and no two compete for the CPU in the same
+instant, and stamps the
 wall time of each send (``perf_counter_ns``). The round trip of a sample is the time until the
 probe's callback sees the command with that sample's stamp (ecn_node stamps its command with
 the input stamp; the relay republishes the message). The first 4 samples of a run (ecn_node's
 warm-up: no network call) are left out for both nodes.
 
-Figures: per run p50/p99 of each node; reported = median over runs; ``ratio_p50`` = median over
-runs of ecn p50 / relay p50 of that run.
+Figures: per run p50/p99 of each node; reported = median over runs, with min / median / max
+over runs and the 1-minute load average at each run; ``ratio_p50`` = median over runs of ecn p50
+/ relay p50 of that run (``ratio_single_p50`` the same for the single-threaded ecn_node).
 
 :func:`profile_callback` times ecn_node's subscription callback in-process (no transport) and
 profiles it with cProfile, to say where the time goes.
@@ -33,15 +38,19 @@ import numpy as np
 from bench.common import (CLOCK_TICKS_PER_S, DomainLease, gait, group_cpu_ticks,
                           joint_state_msg, NodeProcess, progress, PythonNodeProcess, ros_env,
                           save_test_model, stamp_ns_of, wait_until)
-from bench.stats import cpu_percent, latency_summary_us, median, median_of_runs, ratio
+from bench.stats import (cpu_percent, latency_summary_us, load_range, median, median_of_runs,
+                         ratio, spread)
 from exo_controller.core.stamps import set_stamp_ns
 
 NAMESPACES = ('ecn', 'relay')
+#: run(): ecn_node on its default executor, on the single-threaded one, and the relay.
+LATENCY_NAMESPACES = ('ecn', 'ecn_single', 'relay')
 RUNS = 5
 SAMPLES_PER_RUN = 400
 TICK_S = 0.005
 WARMUP_SAMPLES = 4
-TARGET_RATIO_P50 = 1.3
+TARGET_RATIO_P50 = 1.0
+TARGET_P99_US = 2000.0
 
 
 class RoundTripProbe:
@@ -119,15 +128,16 @@ class RoundTripProbe:
         """Alternate the nodes every TICK_S for len(angle) samples each; round trips in ns."""
         sent: dict[str, dict[int, int]] = {ns: {} for ns in self.pubs}
         order = list(self.pubs)
+        tick_ns = int(TICK_S * 2 / len(order) * 1e9)  # each node at 100 Hz
         next_tick = time.perf_counter_ns()
         for k in range(len(angle)):
             stamp = base_stamp_ns + k * 10_000_000
-            for ns in (order if k % 2 == 0 else order[::-1]):
+            for ns in order[k % len(order):] + order[:k % len(order)]:
                 msg = joint_state_msg(stamp, names, angle[k], velocity[k])
                 self.spin_until(next_tick)
                 sent[ns][stamp] = time.perf_counter_ns()
                 self.pubs[ns].publish(msg)
-                next_tick += int(TICK_S * 1e9)
+                next_tick += tick_ns
         self.spin(0.3)
         latencies = {}
         for ns in self.pubs:
@@ -145,47 +155,64 @@ class RoundTripProbe:
 
 
 def run(runs: int = RUNS, samples: int = SAMPLES_PER_RUN) -> dict:
-    """Measure ecn_node vs relay round trips; returns the ``node_latency`` figures."""
+    """Measure ecn_node (both executors) vs relay round trips; the ``node_latency`` figures."""
+    import os
     import rclpy
     from exo_controller.core.features import JOINT_NAMES
     lease = DomainLease()
     tmp = Path(tempfile.mkdtemp(prefix='bench_latency_'))
     env = ros_env(lease.domain_id)
     model = save_test_model(tmp / 'ecn_bench')
-    ecn = NodeProcess('exo_controller', 'ecn_node', env=env, log_path=tmp / 'ecn_node.log',
-                      params={'model': str(model), 'trigger': 'message'},
-                      extra_args=['-r', '__ns:=/ecn'])
-    relay = PythonNodeProcess('bench.relay_node', env=env, log_path=tmp / 'relay_node.log',
-                              extra_args=['-r', '__ns:=/relay'])
+    nodes = {ns: NodeProcess('exo_controller', 'ecn_node',
+                             env={**env, 'EXO_ROS_EXECUTOR': kind},
+                             log_path=tmp / f'{ns}_node.log',
+                             params={'model': str(model), 'trigger': 'message'},
+                             extra_args=['-r', f'__ns:=/{ns}'])
+             for ns, kind in (('ecn', 'events'), ('ecn_single', 'single'))}
+    nodes['relay'] = PythonNodeProcess('bench.relay_node', env=env,
+                                       log_path=tmp / 'relay_node.log',
+                                       extra_args=['-r', '__ns:=/relay'])
     rclpy.init(domain_id=lease.domain_id)
     probe = None
     try:
-        probe = RoundTripProbe()
+        probe = RoundTripProbe(LATENCY_NAMESPACES)
         probe.wait_matched()
         probe.handshake(JOINT_NAMES)
         angle, velocity = gait(samples)
         per_run = []
         for r in range(runs):
+            load0 = os.getloadavg()[0]
             lat = probe.run(10_000_000_000 * (r + 1), angle, velocity, JOINT_NAMES)
-            e, b = latency_summary_us(lat['ecn']), latency_summary_us(lat['relay'])
-            per_run.append({'ecn_p50_us': e['p50_us'], 'ecn_p99_us': e['p99_us'],
-                            'relay_p50_us': b['p50_us'], 'relay_p99_us': b['p99_us'],
-                            'ratio_p50': ratio(e['p50_us'], b['p50_us']),
-                            'n_ecn': e['n'], 'n_relay': b['n']})
-            progress(f"node_latency run {r + 1}/{runs}: ecn p50 {e['p50_us']:.0f} us, relay "
-                     f"p50 {b['p50_us']:.0f} us, ratio {per_run[-1]['ratio_p50']:.2f}")
+            s = {ns: latency_summary_us(lat[ns]) for ns in LATENCY_NAMESPACES}
+            row = {}
+            for ns in LATENCY_NAMESPACES:
+                row[f'{ns}_p50_us'] = s[ns]['p50_us']
+                row[f'{ns}_p99_us'] = s[ns]['p99_us']
+            row['ratio_p50'] = ratio(s['ecn']['p50_us'], s['relay']['p50_us'])
+            row['ratio_single_p50'] = ratio(s['ecn_single']['p50_us'], s['relay']['p50_us'])
+            row.update({f'n_{ns}': s[ns]['n'] for ns in LATENCY_NAMESPACES})
+            row['load_average_1m'] = [round(load0, 2), round(os.getloadavg()[0], 2)]
+            per_run.append(row)
+            progress(f"node_latency run {r + 1}/{runs}: ecn p50 {row['ecn_p50_us']:.0f} us, "
+                     f"ecn single-threaded {row['ecn_single_p50_us']:.0f} us, relay "
+                     f"{row['relay_p50_us']:.0f} us, ratio {row['ratio_p50']:.2f} (single "
+                     f"{row['ratio_single_p50']:.2f}), load {row['load_average_1m']}")
         lost = dict(probe.lost)
     finally:
         if probe is not None:
             probe.close()
         rclpy.try_shutdown()
-        codes = {'ecn': ecn.stop(signal.SIGINT), 'relay': relay.stop(signal.SIGINT)}
+        codes = {ns: proc.stop(signal.SIGINT) for ns, proc in nodes.items()}
         lease.release()
-    keys = ('ecn_p50_us', 'ecn_p99_us', 'relay_p50_us', 'relay_p99_us', 'ratio_p50')
-    summary = {k: round(v, 3 if k == 'ratio_p50' else 1)
+    keys = [f'{ns}_{q}_us' for ns in LATENCY_NAMESPACES for q in ('p50', 'p99')]
+    keys += ['ratio_p50', 'ratio_single_p50']
+    summary = {k: round(v, 3 if k.startswith('ratio') else 1)
                for k, v in median_of_runs(per_run, keys).items()}
-    summary.update({'target_ratio_p50': TARGET_RATIO_P50,
-                    'meets_target': summary['ratio_p50'] <= TARGET_RATIO_P50,
+    summary.update({'target_ratio_p50': TARGET_RATIO_P50, 'target_p99_us': TARGET_P99_US,
+                    'meets_target': (summary['ratio_p50'] <= TARGET_RATIO_P50
+                                     and summary['ecn_p99_us'] <= TARGET_P99_US),
+                    'spread': spread(per_run, keys),
+                    'load_average_1m': load_range(per_run),
                     'runs': runs, 'samples_per_run': samples - WARMUP_SAMPLES,
                     'lost_replies': lost, 'exit_codes': codes, 'per_run': per_run})
     return {'node_latency': summary}

@@ -11,7 +11,7 @@ contract names (speed does not depend on the weights).
   torch kernels, FFT plans), then the median over repeats (wall time; the detail also gives
   samples per process CPU second, less sensitive to a shared machine, and the 1-minute load
   average before and after the timed runs).
-  ``python -m exo_eval.bench_evaluate`` measures the same path (best of repeats).
+  ``python -m bench.evaluate_throughput`` measures the same path (best of repeats).
 - ``paper_study_s``: wall time of the command ``exo-eval evaluate --bags DIR --models DIR
   --no-figures --quiet --out DIR`` on the 81 bags (process start, bag reading, inference, metrics
   and the written tables); median over repeats. The same command with figures is timed once.
@@ -95,11 +95,13 @@ def run(repeats: int = REPEATS) -> dict:
     read_s, profile = _read_and_profile(trials, bags, models)
     progress(f'offline: reading the {len(trials)} bags took {read_s:.1f} s')
     walls = []
+    load_cli_before = os.getloadavg()[0]
     command = ['exo-eval', 'evaluate', '--bags', str(bags), '--models', str(models),
                '--no-figures', '--quiet']
     for r in range(repeats):
         walls.append(_timed(command + ['--out', str(work / f'out_{r}')]))
         progress(f'offline CLI {r + 1}/{repeats}: {walls[-1]:.1f} s')
+    load_cli_after = os.getloadavg()[0]
     with_figures = _timed(command[:-2] + ['--quiet', '--out', str(work / 'out_figures')])
     progress(f'offline CLI with figures: {with_figures:.1f} s')
     sps = median(rates)
@@ -117,6 +119,8 @@ def run(repeats: int = REPEATS) -> dict:
                 'paper_study_command': ' '.join(command[:2]) + ' --bags BAGS --models MODELS '
                                                                '--no-figures --quiet --out OUT',
                 'paper_study_s_runs': [round(w, 2) for w in walls],
+                'load_average_1m_cli_runs': [round(load_cli_before, 2),
+                                             round(load_cli_after, 2)],
                 'paper_study_with_figures_s': round(with_figures, 2),
                 'read_all_bags_s': round(read_s, 2),
                 'profile_top_cumulative': profile}}

@@ -196,50 +196,83 @@ def markdown(results: dict) -> str:
         return f'not measured: {skipped[key]}' if key in skipped else text
 
     diff = results.get('inference_max_abs_diff')
+    inf_spread = results.get('inference_spread_us') or {}
+    inf_load = _load_cell(results.get('inference_load_average_1m'))
+    lat_spread = lat.get('spread') or {}
+    lat_load = _load_cell(lat.get('load_average_1m'))
+    tim_spread = tim.get('spread') or {}
+    tim_load = _load_cell(tim.get('load_average_1m'))
+    tim_single = tim.get('single') or {}
+    off = results.get('offline_detail') or {}
+    sim = results.get('sim_detail') or {}
     rows = [
         ('ECN inference, torch eager', _fmt(inf.get('torch_eager'), ' us'), '',
-         note('inference_us', 'single sample, 1 thread, float64')),
+         note('inference_us', 'single sample, 1 thread, float64'),
+         _mmm(inf_spread.get('torch_eager'), ' us', 1), inf_load),
         ('ECN inference, TorchScript', _fmt(inf.get('torchscript'), ' us'), '',
-         note('inference_us', 'trace + freeze + optimize_for_inference')),
+         note('inference_us', 'trace + freeze + optimize_for_inference'),
+         _mmm(inf_spread.get('torchscript'), ' us', 1), inf_load),
         ('ECN inference, numpy (used by ecn_node)', _fmt(inf.get('numpy'), ' us'),
          'fastest', note('inference_us', f'max abs diff {diff:.1e}' if diff is not None
-                         else '')),
+                         else ''), _mmm(inf_spread.get('numpy'), ' us', 1), inf_load),
         ('ecn_node round trip p50 / p99',
          f"{_fmt(lat.get('ecn_p50_us'), ' us', 0)} / {_fmt(lat.get('ecn_p99_us'), ' us', 0)}",
-         '', note('node_latency', 'message mode, probe -> node -> probe, 100 Hz')),
+         'p99 <= 2000 us', note('node_latency', 'message mode, probe -> node -> probe, 100 Hz, '
+                                'EventsExecutor'),
+         _mmm2(lat_spread, 'ecn_p50_us', 'ecn_p99_us', ' us'), lat_load),
+        ('ecn_node single-threaded executor p50 / p99',
+         f"{_fmt(lat.get('ecn_single_p50_us'), ' us', 0)} / "
+         f"{_fmt(lat.get('ecn_single_p99_us'), ' us', 0)}", '',
+         note('node_latency', 'EXO_ROS_EXECUTOR=single, same run: the executor before'),
+         _mmm2(lat_spread, 'ecn_single_p50_us', 'ecn_single_p99_us', ' us'), lat_load),
         ('bare relay round trip p50 / p99',
          f"{_fmt(lat.get('relay_p50_us'), ' us', 0)} / "
          f"{_fmt(lat.get('relay_p99_us'), ' us', 0)}",
-         '', note('node_latency', 'same run, alternating')),
-        ('ecn_node / relay, p50', _fmt(lat.get('ratio_p50'), '', 2), '<= 1.3',
-         note('node_latency')),
+         '', note('node_latency', 'same run, interleaved; single-threaded rclpy.spin'),
+         _mmm2(lat_spread, 'relay_p50_us', 'relay_p99_us', ' us'), lat_load),
+        ('ecn_node / relay, p50', _fmt(lat.get('ratio_p50'), '', 2), '<= 1.0',
+         note('node_latency', f"single-threaded ecn_node / relay: "
+                              f"{_fmt(lat.get('ratio_single_p50'), '', 2)}"),
+         _mmm(lat_spread.get('ratio_p50'), '', 2), lat_load),
         ('timer mode period mean / std / p99',
          f"{_fmt(tim.get('mean_period_ms'), '', 2)} / {_fmt(tim.get('std_period_ms'), '', 2)}"
          f" / {_fmt(tim.get('p99_period_ms'), ' ms', 2)}",
-         '10 ms', note('timer', '100 Hz, live input')),
+         'p99 <= 10.5 ms', note('timer', f"100 Hz, live input; single-threaded executor in "
+                                         f"the same run: p99 "
+                                         f"{_fmt(tim_single.get('p99_period_ms'), ' ms', 2)}"),
+         _mmm(tim_spread.get('p99_period_ms'), ' ms', 2, 'p99 '), tim_load),
         ('timer mode CPU (ecn_node process)', _fmt(tim.get('cpu_percent'), ' %'), '',
-         note('timer', '% of one core')),
+         note('timer', '% of one core'), _mmm(tim_spread.get('cpu_percent'), ' %', 1),
+         tim_load),
         ('EcnController.step in ecn_node at 100 Hz, p50 / p99',
          f"{_fmt(step.get('p50'), ' us')} / {_fmt(step.get('p99'), ' us')}", '<= 50 / 150 us',
          note('controller_step_us', _step_note(results))),
         ('replay -> ecn_node -> evaluator, max loss-free rate',
-         _fmt(results.get('replay_max_rate'), 'x'), '>= 20x',
-         note('replay_max_rate', _replay_note(results))),
+         _fmt(results.get('replay_max_rate'), 'x'), '>= 50x',
+         note('replay_max_rate', _replay_note(results)), 'one run per rate',
+         _load_cell((results.get('replay_detail') or {}).get('load_average_1m'))),
         ('offline evaluate throughput', _fmt(results.get('offline_samples_per_s'),
-                                             ' samples/s'), '>= 1,000,000',
-         note('offline_samples_per_s', 'inference + metrics, 4 torque delays')),
+                                             ' samples/s'), '>= 5,000,000',
+         note('offline_samples_per_s', 'inference + metrics, 4 torque delays'),
+         _mmm(_runs(off.get('samples_per_s_runs')), '', 0),
+         _load_cell(off.get('load_average_1m_timed_runs'))),
         ('paper-sized study (9 x 9 x 20 s), exo-eval evaluate', _fmt(
-            results.get('paper_study_s'), ' s'), '', note('paper_study_s', 'wall time, '
-                                                          '--no-figures')),
+            results.get('paper_study_s'), ' s'), '<= 3 s', note('paper_study_s', 'wall time, '
+                                                                '--no-figures'),
+         _mmm(_runs(off.get('paper_study_s_runs')), ' s', 2),
+         _load_cell(off.get('load_average_1m_cli_runs'))),
         ('simulation with human policy, real-time factor',
          _fmt(results.get('sim_real_time_factor'), 'x'), '>= 10x',
-         note('sim_real_time_factor', 'ECN in the loop')),
+         note('sim_real_time_factor', 'ECN in the loop'), _mmm(_runs(sim.get('runs')), 'x', 1),
+         _load_cell(_measured_load(results, 'sim'))),
         ('PPO training, 1 / 2 worker processes',
          f"{_fmt(train.get('workers_1'), '', 0)} / {_fmt(train.get('workers_2'), '', 0)} "
-         'env steps/s', 'ratio >= 1.7', note('training_steps_per_s', _training_note(results))),
+         'env steps/s', 'ratio >= 1.7', note('training_steps_per_s', _training_note(results)),
+         _training_runs(results), _load_cell(_training_loads(results))),
     ]
-    lines = ['| figure | value | target | notes |', '|---|---|---|---|']
-    lines += [f'| {a} | {b} | {c} | {d} |' for a, b, c, d in rows]
+    lines = ['| figure | value | target | notes | runs: min / median / max | load avg (1 min) |',
+             '|---|---|---|---|---|---|']
+    lines += ['| ' + ' | '.join(tuple(row) + ('',) * (6 - len(row))) + ' |' for row in rows]
     measured = results.get('measured', {})
     commits = sorted({m.get('git_commit') for m in measured.values() if m.get('git_commit')})
     dates = sorted(m['date_utc'] for m in measured.values() if m.get('date_utc'))
@@ -250,7 +283,9 @@ def markdown(results: dict) -> str:
     header = (f"Measured with `make bench` on {env.get('cpu_count')} cores "
               f"({env.get('cpu_model', '')}, shared with other work: load average "
               f"{env.get('load_average_1m_at_start')} at the start of the last run), {when}. "
-              'Medians over repeated runs; ratios from the same run.')
+              'Medians over repeated runs (their min / median / max and the 1-minute load '
+              'average during the runs beside each figure: a busy machine shows as a high load '
+              'and a wide spread); ratios and before/after pairs from the same run.')
     return header + '\n\n' + '\n'.join(lines) + '\n' + _notes(results)
 
 
@@ -303,6 +338,60 @@ def _step_note(results: dict) -> str:
             f'load average {min(loads)}-{max(loads)}')
 
 
+def _runs(values) -> dict | None:
+    """min / median / max of a list of run values (None if there are none)."""
+    from bench.stats import min_median_max
+    return min_median_max(values or [])
+
+
+def _mmm(spread: dict | None, unit: str = '', digits: int = 1, prefix: str = '') -> str:
+    """``min / median / max unit (n runs)`` of one :func:`bench.stats.min_median_max` dict."""
+    if not spread:
+        return ''
+    return (f"{prefix}{_fmt(float(spread['min']), '', digits)} / "
+            f"{_fmt(float(spread['median']), '', digits)} / "
+            f"{_fmt(float(spread['max']), unit, digits)} ({spread['n']} runs)")
+
+
+def _mmm2(spread: dict, key_a: str, key_b: str, unit: str) -> str:
+    """Two spreads of one row (e.g. p50 and p99), each as :func:`_mmm`."""
+    parts = [_mmm(spread.get(key_a), unit, 0, 'p50 '), _mmm(spread.get(key_b), unit, 0, 'p99 ')]
+    return '; '.join(p for p in parts if p)
+
+
+def _load_cell(load) -> str:
+    """``min-max`` of a load range dict or a list of load values ('' if unknown)."""
+    if isinstance(load, dict) and load.get('min') is not None:
+        low, high = load['min'], load['max']
+    elif isinstance(load, (list, tuple)) and load:
+        low, high = min(load), max(load)
+    elif isinstance(load, (int, float)):
+        low = high = load
+    else:
+        return ''
+    return f'{low:.2f}' if low == high else f'{low:.2f}-{high:.2f}'
+
+
+def _measured_load(results: dict, name: str):
+    """Load average recorded when benchmark ``name`` ended (results['measured'])."""
+    return ((results.get('measured') or {}).get(name) or {}).get('load_average_1m')
+
+
+def _training_runs(results: dict) -> str:
+    runs = (results.get('training_detail') or {}).get('runs') or {}
+    parts = []
+    for key in sorted(runs):
+        spread = _runs([r.get('steps_per_s') for r in runs[key]])
+        if spread:
+            parts.append(f"{key}: {_mmm(spread, '', 0)}")
+    return '; '.join(parts)
+
+
+def _training_loads(results: dict) -> list:
+    runs = (results.get('training_detail') or {}).get('runs') or {}
+    return [v for rs in runs.values() for r in rs for v in r.get('load_average_1m', [])]
+
+
 def _training_note(results: dict) -> str:
     detail = results.get('training_detail') or {}
     if not detail:
@@ -317,13 +406,18 @@ def _training_note(results: dict) -> str:
 def _replay_note(results: dict) -> str:
     detail = results.get('replay_detail') or {}
     tried = detail.get('rates_tried') or []
-    failed = [r for r in tried if not r.get('passed')]
+    default = tried[0].get('executor') if tried else None
+    failed = [r for r in tried if not r.get('passed') and r.get('executor') == default]
+    text = detail.get('note', '')
     if failed:
         first = failed[0]
-        return (f"first loss at {first['rate']:g}x: {first['lost']} of {detail.get('samples')} "
+        text = (f"first loss at {first['rate']:g}x: {first['lost']} of {detail.get('samples')} "
                 f"samples lost ({first['stream_counts'].get('missing_commands')} without a "
                 f"command), recorder lost {first['recorder_lost']}")
-    return detail.get('note', '')
+    by_kind = detail.get('max_rate_by_executor') or {}
+    if by_kind:
+        text += '; by executor: ' + ', '.join(f"{k} {_fmt(v, 'x')}" for k, v in by_kind.items())
+    return text
 
 
 def summary_line(results: dict, names: list[str], wall_s: float) -> str:

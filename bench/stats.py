@@ -117,3 +117,32 @@ def max_passing(results: Sequence[tuple[float, bool]]) -> float | None:
 def ratio(numerator: float, denominator: float) -> float | None:
     """Return numerator / denominator, None when the denominator is not positive."""
     return float(numerator) / float(denominator) if denominator > 0 else None
+
+
+def min_median_max(values: Sequence[float], digits: int = 3) -> dict[str, float] | None:
+    """``{'min', 'median', 'max', 'n'}`` of ``values`` rounded to ``digits``; None if empty."""
+    vals = [float(v) for v in values if v is not None]
+    if not vals:
+        return None
+    return {'min': round(min(vals), digits), 'median': round(median(vals), digits),
+            'max': round(max(vals), digits), 'n': len(vals)}
+
+
+def spread(runs: Sequence[Mapping[str, float]], keys: Sequence[str], digits: int = 3
+           ) -> dict[str, dict[str, float] | None]:
+    """Per key, :func:`min_median_max` over the runs (a run lacking the key is skipped)."""
+    return {key: min_median_max([run[key] for run in runs if key in run], digits)
+            for key in keys}
+
+
+def load_range(runs: Sequence[Mapping[str, object]], key: str = 'load_average_1m'
+               ) -> dict[str, float] | None:
+    """Lowest and highest 1-minute load average recorded under ``key`` (a number or a list)."""
+    loads: list[float] = []
+    for run in runs:
+        value = run.get(key)
+        if isinstance(value, (int, float)):
+            loads.append(float(value))
+        elif isinstance(value, (list, tuple)):
+            loads += [float(v) for v in value]
+    return {'min': min(loads), 'max': max(loads)} if loads else None

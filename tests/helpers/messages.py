@@ -1,20 +1,9 @@
-"""Message helpers shared by the ROS tests and the benchmarks."""
+"""Test-side names of the message helpers (exo_eval.ros.messages, exo_controller.core.stamps)."""
 
 from __future__ import annotations
 
-from sensor_msgs.msg import JointState
-
-from exo_controller.core.stamps import set_stamp_ns, stamp_to_ns
-
-
-def joint_state(stamp_ns: int, names, position, velocity) -> JointState:
-    """Build a sensor_msgs/JointState with the given stamp (ns), names and values."""
-    msg = JointState()
-    set_stamp_ns(msg.header.stamp, stamp_ns)
-    msg.name = list(names)
-    msg.position = [float(v) for v in position]
-    msg.velocity = [float(v) for v in velocity]
-    return msg
+from exo_controller.core.stamps import stamp_to_ns
+from exo_eval.ros.messages import joint_state  # noqa: F401
 
 
 def stamp_ns_of(msg) -> int:

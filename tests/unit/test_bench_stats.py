@@ -126,3 +126,16 @@ def test_only_accepts_benchmark_names_and_result_keys_in_run_order():
     assert run.resolve(['timer']) == ['timer']
     with pytest.raises(SystemExit):
         run.resolve(['no_such_figure'])
+
+
+def test_min_median_max_spread_and_load_range():
+    expected = {'min': 1.0, 'median': 2.5, 'max': 10.0, 'n': 4}
+    assert stats.min_median_max([3.0, 1.0, 2.0, 10.0]) == expected
+    assert stats.min_median_max([]) is None
+    runs = [{'a': 1.0, 'load_average_1m': [0.5, 0.7]}, {'a': 3.0, 'load_average_1m': 2.25},
+            {'b': 9.0}]
+    assert stats.spread(runs, ['a', 'b']) == {
+        'a': {'min': 1.0, 'median': 2.0, 'max': 3.0, 'n': 2},
+        'b': {'min': 9.0, 'median': 9.0, 'max': 9.0, 'n': 1}}
+    assert stats.load_range(runs) == {'min': 0.5, 'max': 2.25}
+    assert stats.load_range([{}]) is None

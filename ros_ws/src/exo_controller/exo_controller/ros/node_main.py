@@ -102,7 +102,8 @@ def run_node(name: str, make_node: Callable[[], N],
              startup_errors: tuple[type[BaseException], ...],
              args: list[str] | None = None, *,
              done: Callable[[N], bool] | None = None,
-             at_exit: Callable[[N, str], int | None] | None = None) -> int:
+             at_exit: Callable[[N, str], int | None] | None = None,
+             executor: str | None = None) -> int:
     """Run ``make_node()`` until ``done(node)``, SIGINT or SIGTERM; return the exit code.
 
     :param name: the node's name in messages (``<name>: cannot start: <message>``).
@@ -112,6 +113,8 @@ def run_node(name: str, make_node: Callable[[], N],
     :param at_exit: called once after spinning, before the node is destroyed, with how the
         spin ended: ``'done'``, ``'SIGINT'``, ``'shutdown (SIGTERM or SIGINT)'`` or
         ``'shutdown'``; it flushes what the node holds and returns the exit code (``None`` = 0).
+    :param executor: one of :data:`EXECUTORS` for this node regardless of
+        :data:`EXECUTOR_ENV` (``None``: the environment's choice).
 
     A signal while ``make_node`` runs ends the process with 0 and one line on stdout.
     Discovery defaults to this machine (:mod:`exo_controller.core.discovery`).
@@ -119,7 +122,7 @@ def run_node(name: str, make_node: Callable[[], N],
     apply_localhost_discovery_default()
     rclpy.init(args=args)
     try:
-        executor = make_executor()
+        spinner = make_executor(executor)
     except ValueError as exc:
         print(f'{name}: cannot start: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
@@ -128,20 +131,20 @@ def run_node(name: str, make_node: Callable[[], N],
         node = make_node()
     except startup_errors as exc:
         print(f'{name}: cannot start: {exc}', file=sys.stderr)
-        executor.shutdown()
+        spinner.shutdown()
         rclpy.try_shutdown()
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         print(f'{name}: stopped while starting', flush=True)
-        executor.shutdown()
+        spinner.shutdown()
         rclpy.try_shutdown()
         return 0
-    executor.add_node(node)
+    spinner.add_node(node)
     ended_by = 'shutdown'
     code: int | None = 0
     try:
         try:
-            spin_node(executor, None if done is None else (lambda: done(node)))
+            spin_node(spinner, None if done is None else (lambda: done(node)))
             if rclpy.ok():
                 ended_by = 'done'
         except KeyboardInterrupt:
@@ -149,7 +152,7 @@ def run_node(name: str, make_node: Callable[[], N],
         except ExternalShutdownException:
             ended_by = 'shutdown (SIGTERM or SIGINT)'
         except Exception:
-            # the signal shut the context down while a callback ran or the executor waited:
+            # the signal shut the context down while a callback ran or the spinner waited:
             # its handles are then invalid; that is the shutdown, not an error
             if rclpy.ok():
                 raise
@@ -159,7 +162,7 @@ def run_node(name: str, make_node: Callable[[], N],
             if at_exit is not None:
                 code = at_exit(node, ended_by)
         finally:
-            executor.shutdown()
+            spinner.shutdown()
             node.destroy_node()
             rclpy.try_shutdown()
     return 0 if code is None else code

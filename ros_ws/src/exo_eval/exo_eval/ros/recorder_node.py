@@ -177,8 +177,11 @@ def _close_at_exit(node: RecorderNode, ended_by: str) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Run recorder_node until SIGINT/SIGTERM; exit 2 when the settings are bad."""
+    # single-threaded: rclpy's EventsExecutor fails on raw subscriptions (bytes + message
+    # info: "SystemError: null argument to internal routine"), and a recorder gains nothing
+    # from its shorter latency
     return run_node('recorder_node', RecorderNode, (ExoEvalError,), args,
-                    at_exit=_close_at_exit)
+                    at_exit=_close_at_exit, executor='single')
 
 
 if __name__ == '__main__':

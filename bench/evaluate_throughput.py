@@ -1,6 +1,6 @@
 """Throughput of the offline evaluation's hot path (batch ECN inference + metrics).
 
-``python -m exo_eval.bench_evaluate [--subjects 9] [--duration-s 20] [--repeats 3]`` builds
+``python -m bench.evaluate_throughput [--subjects 9] [--duration-s 20] [--repeats 3]`` builds
 synthetic trials (subjects x the paper's 9 conditions x duration at 100 Hz), five untrained
 networks made from seeds (throughput does not depend on the weights), and times
 :func:`exo_eval.core.evaluate.evaluate_trials` without profiles, once with torque delay 0 only
@@ -26,7 +26,7 @@ from exo_eval.core.synthetic import paper_conditions, synthetic_trial
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns 0."""
-    parser = argparse.ArgumentParser(prog='python -m exo_eval.bench_evaluate',
+    parser = argparse.ArgumentParser(prog='python -m bench.evaluate_throughput',
                                      description=__doc__.splitlines()[0])
     parser.add_argument('--subjects', type=int, default=9)
     parser.add_argument('--duration-s', type=float, default=20.0)
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                   f'{rate:,.0f} samples/s ({per_trial:,.0f} trial samples/s), process CPU '
                   f'{cpu_s:.2f} s = {n_eval / cpu_s:,.0f} samples per CPU-s', file=sys.stderr)
     summary = ', '.join(f'{label} {vals[0]:,.0f} samples/s' for label, vals in best.items())
-    print(f'bench_evaluate: {len(trials)} trials x {args.duration_s:g} s at 100 Hz '
+    print(f'evaluate_throughput: {len(trials)} trials x {args.duration_s:g} s at 100 Hz '
           f'(best of {args.repeats}): {summary}')
     return 0
 
