@@ -63,6 +63,8 @@ def test_write_window_is_bitwise_build_features():
 
 def test_joint_values_converts_and_checks_shape():
     assert F.joint_values(np.arange(4, dtype=np.float32)) == [0.0, 1.0, 2.0, 3.0]
+    assert F.joint_values(np.arange(4, dtype='>f8')) == [0.0, 1.0, 2.0, 3.0]  # byte order
+    assert F.joint_values(np.arange(8.0)[::2]) == [0.0, 2.0, 4.0, 6.0]  # a strided view
     assert all(type(v) is float for v in F.joint_values([1, 2, 3, 4]))
     with pytest.raises(ValueError, match='expected 4 joint values, found shape'):
         F.joint_values(np.zeros(3))

@@ -43,6 +43,7 @@ ANGLE_LIMITS_RAD: dict[str, tuple[float, float]] = {
 VELOCITY_LIMIT_RAD_S = 40.0
 _ANGLE_LOW = np.array([ANGLE_LIMITS_RAD[j][0] for j in JOINT_NAMES])
 _ANGLE_HIGH = np.array([ANGLE_LIMITS_RAD[j][1] for j in JOINT_NAMES])
+_FLOAT64 = np.dtype(np.float64)
 _ANGLE_LOW_0, _ANGLE_LOW_1, _ANGLE_LOW_2, _ANGLE_LOW_3 = _ANGLE_LOW.tolist()
 _ANGLE_HIGH_0, _ANGLE_HIGH_1, _ANGLE_HIGH_2, _ANGLE_HIGH_3 = _ANGLE_HIGH.tolist()
 
@@ -154,7 +155,8 @@ def joint_values(values) -> list[float]:
     :param values: a (4,) array or sequence of numbers, joint order :data:`JOINT_NAMES`.
     :raises ValueError: when it does not hold exactly 4 values.
     """
-    if type(values) is not np.ndarray or values.dtype != np.float64:
+    # identity test of the builtin dtype singleton: a dtype comparison costs more than the rest
+    if type(values) is not np.ndarray or values.dtype is not _FLOAT64:
         values = np.asarray(values, dtype=np.float64)
     if values.shape != (N_JOINTS,):
         raise ValueError(f'expected {N_JOINTS} joint values, found shape {values.shape}')

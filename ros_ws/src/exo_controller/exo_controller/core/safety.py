@@ -70,9 +70,10 @@ class DelayLine:
 
     def pop_due(self, now_ns: int):
         """Return the newest item due at ``now_ns`` (older due items are discarded), or None."""
+        items = self._items
         due = None
-        while self._items and self._items[0][0] + self.delay_ns <= now_ns:
-            due = self._items.popleft()
+        while items and items[0][0] + self.delay_ns <= now_ns:
+            due = items.popleft()
         return due
 
     def clear(self) -> None:
