@@ -179,7 +179,7 @@ def test_closed_loop_with_ecn_node(tmp_path, ros_domain, probe, model_dir):
     ({'publish_clock': 'maybe'}, ['publish_clock', 'maybe']),
     ({'seed': -1}, ["'seed'", '0 <= seed', '-1']),
     ({'slope_deg': '.nan'}, ["'slope_deg'", 'finite', 'nan']),
-    ({'actuation_delay_s': 1e6}, ["'actuation_delay_s'", '<= 1.0 s', '1000000.0']),
+    ({'actuation_delay_s': 1e6}, ["'actuation_delay_s'", '<= 1 s', '1000000.0']),
     ({'speed_mps': 'fast'}, ["'speed_mps'", 'a number', 'fast']),
     ({'seed': 1.5}, ["'seed'", 'an integer']),
 ])

@@ -54,14 +54,14 @@ def test_duplicate_joint_name_is_a_bad_command():
 
 
 def _sim_params(**changes):
-    from exo_sim.ros.sim_node import PARAMETERS
-    return {**{name: default for name, (default, _) in PARAMETERS.items()}, **changes}
+    from exo_sim.core.walk.node_io import SIM_NODE_SPEC
+    return {**SIM_NODE_SPEC.defaults(), **changes}
 
 
 @pytest.mark.parametrize('changes, words', [
     ({'seed': -1}, "'seed'.*0 <= seed"), ({'seed': 2 ** 40}, "'seed'"),
     ({'slope_deg': float('nan')}, "'slope_deg'.*finite"),
-    ({'actuation_delay_s': 1e6}, "'actuation_delay_s'.*<= 1.0 s"),
+    ({'actuation_delay_s': 1e6}, "'actuation_delay_s'.*<= 1 s"),
     ({'actuation_delay_s': -0.01}, "'actuation_delay_s'"),
     ({'command_watchdog_s': float('inf')}, "'command_watchdog_s'"),
     ({'publish_clock': 'maybe'}, "'publish_clock'"),
@@ -73,6 +73,10 @@ def test_sim_node_settings_refused_naming_the_parameter(changes, words):
 
 
 def test_sim_node_settings_defaults():
+    from exo_sim.core.sim.anthropometry import MEDIAN_MASS_KG
     from exo_sim.core.walk.node_io import sim_node_config
     cfg = sim_node_config(_sim_params(real_time_factor=2.0))
     assert cfg.publish_clock and cfg.walk.seed == 0 and cfg.walk.actuation_delay_s == 0.025
+    assert cfg.walk.mass_kg == MEDIAN_MASS_KG
+    assert not sim_node_config(_sim_params(publish_clock=False)).publish_clock  # `:=false`
+    assert sim_node_config(_sim_params(publish_clock='True', real_time_factor=1.0)).publish_clock

@@ -22,7 +22,7 @@ from exo_controller.core.param_spec import NodeSpec
 #: Where each node's spec lives, in the order of docs/parameters.md.
 NODE_SPECS: tuple[str, ...] = (
     'exo_controller.core.ecn_params:ECN_NODE_SPEC',
-    # 'exo_sim.core.walk.node_io:SIM_NODE_SPEC',
+    'exo_sim.core.walk.node_io:SIM_NODE_SPEC',
     'exo_eval.core.node_config:REPLAY_NODE_SPEC',
     'exo_eval.core.node_config:EVALUATOR_NODE_SPEC',
     'exo_eval.core.node_config:RECORDER_NODE_SPEC',

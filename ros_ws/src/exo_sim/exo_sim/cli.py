@@ -183,10 +183,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_publish(sub)
     _add_average(sub)
-    from exo_sim import cli_ecn_steps, cli_hcn_steps, cli_mcn, cli_train_ecn, cli_walk
+    from exo_sim import (cli_ecn_steps, cli_hcn_steps, cli_mcn, cli_terrain, cli_train_ecn,
+                         cli_walk)
     cli_train_ecn.add_parser(sub)
     cli_walk.add_parser(sub)
     cli_mcn.add_parser(sub)
+    cli_terrain.add_parser(sub)
     cli_hcn_steps.add_parsers(sub)
     cli_ecn_steps.add_parsers(sub)
     return parser

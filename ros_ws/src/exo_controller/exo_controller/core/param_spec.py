@@ -88,16 +88,17 @@ class ParamSpec:
         if self.requirement:
             return self.requirement
         unit = f' {self.unit}' if self.unit else ''
-        low = None if self.low is None else f"{self.low:g} {'<' if self.low_open else '<='} "
+        low = None if self.low is None else \
+            f"{_number(self.low)} {'<' if self.low_open else '<='} "
         high = None if self.high is None else \
-            f" {'<' if self.high_open else '<='} {self.high:g}"
+            f" {'<' if self.high_open else '<='} {_number(self.high)}"
         if low is None and high is None:
             return ''
         if low is None:
             return f'{self.name}{high}{unit}'
         if high is None:
             op = '>' if self.low_open else '>='
-            return f'{self.name} {op} {self.low:g}{unit}'
+            return f'{self.name} {op} {_number(self.low)}{unit}'
         return f'{low}{self.name}{high}{unit}'
 
     def validate(self, value: object, error: ErrorFactory) -> Value:
@@ -244,6 +245,10 @@ def yaml_value(value: Value) -> str:
         not value[0].isdigit() and value.lower() not in ('true', 'false', 'yes', 'no', 'on',
                                                          'off', 'null', 'none', '~')
     return value if plain else json.dumps(value)
+
+
+def _number(value: float) -> str:
+    return str(value) if isinstance(value, int) else f'{value:g}'
 
 
 def _md(text: str) -> str:

@@ -16,7 +16,7 @@ selector drops the stride in progress, keeping its model.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,7 +31,8 @@ from exo_eval.core.conditions import AUTO_MODEL
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.inference import history_invalid, samples_in_range
 
-__all__ = ['AUTO_MODEL', 'AutoPrediction', 'DEFAULT_SWITCH_BLEND_S', 'predict_auto_nm_arrays']
+__all__ = ['AUTO_MODEL', 'AutoPrediction', 'DEFAULT_SWITCH_BLEND_S', 'predict_auto_nm_arrays',
+           'switched_nm_arrays']
 #: Crossfade time of a selector switch, s (the node's ``switch_blend_s`` default).
 DEFAULT_SWITCH_BLEND_S = 0.1
 
@@ -70,10 +71,37 @@ def predict_auto_nm_arrays(selector: TerrainSelector, models: Mapping[str, Loade
     :param models: every name of ``selector.model_names`` -> its loaded model.
     :raises ExoEvalError: a model the selector may pick is missing.
     """
-    missing = [n for n in selector.model_names if n not in models]
+    selector.reset()
+    pred = switched_nm_arrays(models, angle_rad, velocity_rad_s,
+                              choose=lambda _i, kin: selector.update(kin),
+                              initial=selector.current, on_fault=selector.interrupt,
+                              switch_blend_s=switch_blend_s, network_delay_s=network_delay_s,
+                              warmup_fill=warmup_fill, names=selector.model_names)
+    pred.strides = selector.strides
+    return pred
+
+
+def switched_nm_arrays(models: Mapping[str, LoadedModel], angle_rad: np.ndarray,
+                       velocity_rad_s: np.ndarray, *,
+                       choose: Callable[[int, np.ndarray], str], initial: str,
+                       on_fault: Callable[[], None] | None = None,
+                       switch_blend_s: float = DEFAULT_SWITCH_BLEND_S,
+                       network_delay_s: float = DEFAULT_DELAY_S, warmup_fill: float = np.nan,
+                       names: Sequence[str] | None = None) -> AutoPrediction:
+    """Torque of a trial whose model is chosen per sample, switched as the node switches.
+
+    ``choose(i, kinematic_features_32)`` names the model for sample ``i`` (the selector, or a
+    script such as the terrain under foot for an oracle); a new name starts a
+    :class:`~exo_controller.core.model_switch.ModelSwitch` crossfade at that period.
+
+    :param names: the models ``choose`` may name (default: all of ``models``).
+    :raises ExoEvalError: one of ``names`` (or ``initial``) is not in ``models``.
+    """
+    names = tuple(names) if names is not None else tuple(models)
+    missing = [n for n in dict.fromkeys((initial,) + names) if n not in models]
     if missing:
-        raise ExoEvalError(f'automatic selection needs the models {", ".join(missing)} '
-                           f'(the selector picks among {", ".join(selector.model_names)})')
+        raise ExoEvalError(f'switching needs the models {", ".join(missing)} (it picks among '
+                           f'{", ".join(names)})')
     angle = np.asarray(angle_rad, dtype=np.float64)
     velocity = np.asarray(velocity_rad_s, dtype=np.float64)
     ok = samples_in_range(angle, velocity)
@@ -84,9 +112,8 @@ def predict_auto_nm_arrays(selector: TerrainSelector, models: Mapping[str, Loade
     kinematic = build_feature_windows(angle, velocity, network_delay_s)[:, :N_KINEMATIC]
     sources = {name: TorqueSource(name, models[name].numpy_net, network_delay_s,
                                   models[name].max_torque_nm)
-               for name in selector.model_names}
-    selector.reset()
-    switch = ModelSwitch(sources[selector.current], 1.0 / SAMPLE_RATE_HZ, switch_blend_s)
+               for name in dict.fromkeys((initial,) + names)}
+    switch = ModelSwitch(sources[initial], 1.0 / SAMPLE_RATE_HZ, switch_blend_s)
     n = len(angle)
     torque = np.zeros((n, 4))
     torque[:HISTORY_LEN - 1] = warmup_fill
@@ -95,13 +122,14 @@ def predict_auto_nm_arrays(selector: TerrainSelector, models: Mapping[str, Loade
     for i in range(HISTORY_LEN - 1, n):
         if invalid[i]:
             switch.finish()
-            selector.interrupt()
+            if on_fault is not None:
+                on_fault()
             continue
-        name = selector.update(kinematic[i])
+        name = choose(i, kinematic[i])
         if name != switch.target.name:
             switch.request(sources[name])
             switch_samples.append(i)
         torque[i] = switch.torque_nm(kinematic[i])
         picked[i] = name
     return AutoPrediction(torque, picked, switches=len(switch_samples),
-                          strides=selector.strides, switch_samples=switch_samples)
+                          switch_samples=switch_samples)

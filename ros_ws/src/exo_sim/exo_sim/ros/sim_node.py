@@ -27,37 +27,12 @@ from sensor_msgs.msg import JointState
 
 from exo_controller.core.problem_log import held_back_note, ProblemLog
 from exo_controller.core.stamps import set_stamp_ns
-from exo_controller.ros.parameters import declare_and_read
-from exo_sim.core.errors import ConfigError, ExoSimError
+from exo_controller.ros.parameters import declare_spec
+from exo_sim.core.errors import ExoSimError
 from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
-from exo_sim.core.walk.node_io import ExoCommandInput, sim_node_config
+from exo_sim.core.walk.node_io import (ExoCommandInput, parameter_error, SIM_NODE_SPEC,
+                                       sim_node_config)
 from exo_sim.core.walk.runner import resolve_policy, SimRunner
-
-PARAMETERS: dict[str, tuple[object, str]] = {
-    'speed_mps': (1.2, 'Commanded walking speed, m/s (0.3-3.0; the policy is trained on '
-                       '0.65-2.0).'),
-    'slope_deg': (0.0, 'Ground slope, deg, incline positive (|slope| <= 15).'),
-    'body_mass_kg': (75.35, 'Body mass, kg (53.6-97.1).'),
-    'body_height_m': (1.745, 'Body height, m (1.55-1.94).'),
-    'actuation_delay_s': (0.025, 'Delay from torque command to applied exo torque, s, rounded '
-                                 'up to 2 ms physics steps (0-1 s).'),
-    'seed': (0, 'Simulation seed (0 to 2**31 - 1).'),
-    'real_time_factor': (1.0, 'Simulated seconds per wall second (0.01-100). != 1 should be '
-                              'used with publish_clock and use_sim_time in the other nodes.'),
-    'publish_clock': ('auto', "'auto' (publish /clock when real_time_factor != 1), 'true' "
-                              "or 'false'."),
-    'policy': ('', "Human policy folder ('' = models/human_policy; 'none' = reference PD "
-                   'only, falls in about 1 s).'),
-    'reset_on_fall': (True, 'Start again at the reference pose after a fall (else stop '
-                            'stepping).'),
-    'command_watchdog_s': (0.1, 'A torque command older than this (sim time) is dropped.'),
-    'speed_regulation': (True, 'Outer PI speed loop: the policy\'s speed input is adjusted so '
-                               'that the mean speed follows speed_mps (false = unchanged).'),
-}
-
-
-def _parameter_error(name: str, value: object, requirement: str) -> ConfigError:
-    return ConfigError(f"parameter '{name}': expected {requirement}, found {value!r}")
 
 
 def _stamp(msg, t_ns: int) -> None:
@@ -69,7 +44,7 @@ class SimNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('sim_node', **node_kwargs)
-        self.config = sim_node_config(declare_and_read(self, PARAMETERS, _parameter_error))
+        self.config = sim_node_config(declare_spec(self, SIM_NODE_SPEC, parameter_error))
         policy = resolve_policy(self.config.policy)
         self.runner = SimRunner(self.config.walk, policy)
         self.commands = ExoCommandInput(self.config.command_watchdog_s)

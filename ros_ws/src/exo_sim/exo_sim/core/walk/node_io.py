@@ -6,21 +6,73 @@ naming a joint more than once, with a non-finite value, or with mismatched lengt
 (zero torque, counted in ``rejected``; ``last_problem`` says which kind, for de-duplicated
 logging). A command older than ``watchdog_s`` of simulated time gives zero torque.
 
-:func:`sim_node_config` turns sim_node's type-checked parameter values into validated settings.
+sim_node's parameters are stated once, in :data:`SIM_NODE_SPEC`
+(:mod:`exo_controller.core.param_spec`); :func:`sim_node_config` turns their checked values into
+validated settings.
 """
 
 from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
-import math
 from typing import Sequence
 
 import numpy as np
 
+from exo_controller.core.param_spec import NodeSpec, ParamSpec
 from exo_sim.core.errors import ConfigError
+from exo_sim.core.sim.anthropometry import (MAX_HEIGHT_M, MAX_MASS_KG, MEDIAN_HEIGHT_M,
+                                            MEDIAN_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG)
+from exo_sim.core.sim.simulator import MAX_SLOPE_DEG
 from exo_sim.core.sim.model_builder import EXO_JOINTS, EXO_MAX_TORQUE_NM
 from exo_sim.core.walk.runner import WalkConfig
+
+
+#: Seeds the environment accepts (it adds the reset count to the seed).
+MAX_SEED = 2 ** 31 - 1
+#: Longest actuation delay sim_node accepts, s (the paper's delays are tens of ms).
+MAX_ACTUATION_DELAY_S = 1.0
+
+SIM_NODE_SPEC = NodeSpec('sim_node', 'exo_sim', (
+    ParamSpec('speed_mps', 1.2, 'Commanded walking speed; the policy is trained on 0.65-2.0 '
+                                'm/s, outside it the human may fall.',
+              unit='m/s', low=0.3, high=3.0),
+    ParamSpec('slope_deg', 0.0, 'Ground slope, incline positive.', unit='deg', low=-MAX_SLOPE_DEG,
+              high=MAX_SLOPE_DEG),
+    ParamSpec('body_mass_kg', MEDIAN_MASS_KG, 'Body mass (default: the median adult of the '
+                                              'anthropometric table); scales segment masses.',
+              unit='kg', low=MIN_MASS_KG, high=MAX_MASS_KG),
+    ParamSpec('body_height_m', MEDIAN_HEIGHT_M, 'Body height (default: the median adult); '
+                                                'scales segment lengths.',
+              unit='m', low=MIN_HEIGHT_M, high=MAX_HEIGHT_M),
+    ParamSpec('actuation_delay_s', 0.025, 'Delay from torque command to applied exo torque, '
+                                          'rounded up to 2 ms physics steps.',
+              unit='s', low=0.0, high=MAX_ACTUATION_DELAY_S),
+    ParamSpec('seed', 0, 'Simulation seed.', low=0, high=MAX_SEED),
+    ParamSpec('real_time_factor', 1.0, 'Simulated seconds per wall second. != 1 should be used '
+                                       'with publish_clock and use_sim_time in the other nodes, '
+                                       'else their clocks disagree with the stamps.',
+              low=0.01, high=100.0),
+    ParamSpec('publish_clock', 'auto', "'auto' (publish /clock when real_time_factor != 1), "
+                                       "'true' or 'false'.",
+              choices=('auto', 'true', 'false')),
+    ParamSpec('policy', '', "Human policy folder ('' = models/human_policy; 'none' = reference "
+                            'PD only, falls in about 1 s).'),
+    ParamSpec('reset_on_fall', True, 'Start again at the reference pose after a fall (else '
+                                     'stop stepping).'),
+    ParamSpec('command_watchdog_s', 0.1, 'A torque command older than this (sim time) is '
+                                         'dropped; too long keeps applying a dead '
+                                         "controller's torque.",
+              unit='s', low=0.0, high=10.0, low_open=True),
+    ParamSpec('speed_regulation', True, "Outer PI speed loop: the policy's speed input is "
+                                        'adjusted so that the mean speed follows speed_mps '
+                                        '(false = unchanged).'),
+))
+
+
+def parameter_error(name: str, value: object, requirement: str) -> ConfigError:
+    """Build the package's error for a bad sim_node parameter (param_spec's ErrorFactory)."""
+    return ConfigError(f"parameter '{name}': expected {requirement}, found {value!r}")
 
 
 @dataclass(frozen=True)
@@ -35,19 +87,15 @@ class SimNodeConfig:
     """
 
     walk: WalkConfig
-    real_time_factor: float = 1.0
+    real_time_factor: float = SIM_NODE_SPEC['real_time_factor'].default
     publish_clock: bool = False
-    policy: str = ''
-    reset_on_fall: bool = True
-    command_watchdog_s: float = 0.1
+    policy: str = SIM_NODE_SPEC['policy'].default
+    reset_on_fall: bool = SIM_NODE_SPEC['reset_on_fall'].default
+    command_watchdog_s: float = SIM_NODE_SPEC['command_watchdog_s'].default
 
     def __post_init__(self) -> None:
-        if not 0.01 <= self.real_time_factor <= 100.0 or not math.isfinite(
-                self.real_time_factor):
-            raise ConfigError(f'real_time_factor must be in [0.01, 100], got '
-                              f'{self.real_time_factor}')
-        if not self.command_watchdog_s > 0:
-            raise ConfigError(f'command_watchdog_s must be > 0, got {self.command_watchdog_s}')
+        for name in ('real_time_factor', 'command_watchdog_s'):
+            SIM_NODE_SPEC[name].validate(getattr(self, name), parameter_error)
 
     @property
     def timer_period_s(self) -> float:
@@ -102,38 +150,20 @@ class ExoCommandInput:
         return False
 
 
-#: Seeds the environment accepts (it adds the reset count to the seed).
-MAX_SEED = 2 ** 31 - 1
-#: Longest actuation delay sim_node accepts, s (the paper's delays are tens of ms).
-MAX_ACTUATION_DELAY_S = 1.0
-
-
-def _require(name: str, value: object, ok: bool, requirement: str) -> None:
-    if not ok:
-        raise ConfigError(f"parameter '{name}': expected {requirement}, found {value!r}")
-
-
 def sim_node_config(p: dict) -> SimNodeConfig:
-    """Validate sim_node settings from type-checked parameter values (name -> value).
+    """Validate sim_node settings from parameter values (name -> value, every parameter).
 
-    Every number must be finite (a NaN slope would pass the range checks and make the human
-    fall every step); ``seed`` in [0, MAX_SEED]; ``actuation_delay_s`` in
-    [0, MAX_ACTUATION_DELAY_S] s; ``command_watchdog_s`` in (0, 10] s.
+    Each value is checked against :data:`SIM_NODE_SPEC` (type, a finite number in range, one
+    of the choices): a NaN slope would pass a plain range check and make the human fall every
+    step.
 
     :raises ConfigError: naming the parameter, what was expected and what was found.
     """
-    for name in ('speed_mps', 'slope_deg', 'body_mass_kg', 'body_height_m',
-                 'actuation_delay_s', 'real_time_factor', 'command_watchdog_s'):
-        _require(name, p[name], math.isfinite(p[name]), 'a finite number')
-    _require('seed', p['seed'], 0 <= p['seed'] <= MAX_SEED, f'0 <= seed <= {MAX_SEED}')
-    _require('actuation_delay_s', p['actuation_delay_s'],
-             0.0 <= p['actuation_delay_s'] <= MAX_ACTUATION_DELAY_S,
-             f'0 <= actuation_delay_s <= {MAX_ACTUATION_DELAY_S} s')
-    _require('command_watchdog_s', p['command_watchdog_s'],
-             0.0 < p['command_watchdog_s'] <= 10.0, '0 < command_watchdog_s <= 10 s')
-    clock = str(p['publish_clock']).lower()
-    _require('publish_clock', p['publish_clock'], clock in ('auto', 'true', 'false'),
-             "'auto', 'true' or 'false'")
+    clock = p['publish_clock']
+    # `publish_clock:=true` reaches the node as a bool (ROS reads the value as YAML)
+    clock = str(clock).lower() if isinstance(clock, (bool, str)) else clock
+    p = SIM_NODE_SPEC.check({**p, 'publish_clock': clock}, parameter_error)
+    clock = p['publish_clock']
     walk = WalkConfig(speed_mps=p['speed_mps'], slope_deg=p['slope_deg'],
                       height_m=p['body_height_m'], mass_kg=p['body_mass_kg'],
                       actuation_delay_s=p['actuation_delay_s'], seed=p['seed'],
