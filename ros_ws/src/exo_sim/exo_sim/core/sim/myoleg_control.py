@@ -8,10 +8,12 @@ MCN turns into muscle activations, from
   the commanded speed; phase from a clock, 0 = right heel strike), tracked by a joint PD with
   the planar model's gains (``model_builder.KP_PER_KG`` / ``KD_PER_KG`` x mass) plus the
   reference moments x mass as feed-forward (``feedforward`` weight);
-* trunk balance as in SIMBICON (Yin et al. 2007): the pelvis pitch (forward lean positive) and
-  its rate are corrected by an extra hip torque on the loaded leg(s),
-  ``-(kp_trunk pitch + kd_trunk pitch_rate)``, shared by their normal ground forces (a hip
-  flexion torque pitches the pelvis forward in reaction);
+* trunk balance as in SIMBICON (Yin et al. 2007): the trunk torque
+  ``-(kp_trunk pitch + kd_trunk pitch_rate)`` (pitch = pelvis forward lean; a hip flexion
+  torque pitches the pelvis forward in reaction). In single support (one leg in stance by the
+  phase and loaded) the stance hip gives the trunk torque minus the swing hip's torque
+  (``simbicon_stance``); otherwise both hips track their reference and the loaded ones add
+  the trunk torque, shared by their normal ground forces;
 * foot placement as in SIMBICON: the swing hip's target is moved by
   ``c_v (v - v_cmd)`` (rad per m/s), stepping further forward when too fast.
 
@@ -43,14 +45,14 @@ class TrackingGains:
         torque (SIMBICON) instead of tracking the reference plus the trunk torque.
     """
 
-    kp_scale: float = 1.0
-    kd_scale: float = 1.0
+    kp_scale: float = 0.5
+    kd_scale: float = 0.5
     feedforward: float = 1.0
     kp_trunk_nm_rad_kg: float = 10.0
     kd_trunk_nms_rad_kg: float = 1.0
     foot_placement_rad_per_mps: float = 0.3
     contact_n: float = 20.0
-    simbicon_stance: bool = True
+    simbicon_stance: bool = False
 
 
 class ReferenceTrackingController:
@@ -70,7 +72,7 @@ class ReferenceTrackingController:
         self.kd = np.array([KD_PER_KG[joint_kind(j)] for j in LEG_JOINTS]) * mass_kg \
             * gains.kd_scale
         self._moments = _moment_curves(gait)
-        self._share = np.zeros(2)
+        self._single = -1
         self._trunk_nm = 0.0
 
     def phase(self, time_s: float) -> float:
@@ -103,15 +105,16 @@ class ReferenceTrackingController:
         bias += g.feedforward * self.mass_kg * _moments_at(self._moments, phase)
         force = np.asarray(foot_force_n, dtype=float)
         loaded = force > g.contact_n
-        self._share = np.zeros(2)
-        self._trunk_nm = 0.0
-        if loaded.any():
+        self._single = -1
+        self._trunk_nm = -(g.kp_trunk_nm_rad_kg * pitch_rad + g.kd_trunk_nms_rad_kg
+                           * pitch_rate_rad_s) * self.mass_kg
+        # single support (one leg in stance by the phase and loaded): SIMBICON's stance hip
+        # if chosen; otherwise both hips track and the loaded ones share the trunk torque
+        if g.simbicon_stance and stance.sum() == 1 and loaded[stance].all():
+            self._single = int(np.flatnonzero(stance)[0])
+        elif loaded.any():
             share = np.where(loaded, force, 0.0)
-            self._share = share / share.sum()
-            self._trunk_nm = -(g.kp_trunk_nm_rad_kg * pitch_rad + g.kd_trunk_nms_rad_kg
-                               * pitch_rate_rad_s) * self.mass_kg
-            if not g.simbicon_stance:
-                bias[_HIPS] += self._trunk_nm * self._share
+            bias[_HIPS] += self._trunk_nm * share / share.sum()
         return bias
 
     def desired_torque(self, bias_nm: np.ndarray, angles_rad: np.ndarray,
@@ -122,10 +125,9 @@ class ReferenceTrackingController:
         :param angles_rad, velocities_rad_s: (6,) leg joint state (hip relative to the pelvis).
         """
         tau = bias_nm - self.kp * angles_rad - self.kd * velocities_rad_s
-        if self.gains.simbicon_stance and self._share.any():
-            # SIMBICON: the loaded hips give the trunk torque minus the swing hip's reaction
-            swing = self._share == 0.0
-            tau[_HIPS] = self._share * (self._trunk_nm - tau[_HIPS][swing].sum())
+        if self._single >= 0:
+            # SIMBICON: the stance hip gives the trunk torque minus the swing hip's reaction
+            tau[_HIPS[self._single]] = self._trunk_nm - tau[_HIPS[1 - self._single]]
         return tau
 
 
