@@ -22,6 +22,7 @@ from __future__ import annotations
 import cProfile
 import os
 import pstats
+import resource
 import subprocess
 import tempfile
 import time
@@ -94,13 +95,15 @@ def run(repeats: int = REPEATS) -> dict:
     load_after = os.getloadavg()[0]
     read_s, profile = _read_and_profile(trials, bags, models)
     progress(f'offline: reading the {len(trials)} bags took {read_s:.1f} s')
-    walls = []
+    walls: list[float] = []
+    cli_cpu: list[float] = []
     load_cli_before = os.getloadavg()[0]
     command = ['exo-eval', 'evaluate', '--bags', str(bags), '--models', str(models),
                '--no-figures', '--quiet']
     for r in range(repeats):
-        walls.append(_timed(command + ['--out', str(work / f'out_{r}')]))
-        progress(f'offline CLI {r + 1}/{repeats}: {walls[-1]:.1f} s')
+        walls.append(_timed(command + ['--out', str(work / f'out_{r}')], cli_cpu))
+        progress(f'offline CLI {r + 1}/{repeats}: {walls[-1]:.1f} s wall, {cli_cpu[-1]:.1f} s '
+                 f'CPU')
     load_cli_after = os.getloadavg()[0]
     with_figures = _timed(command[:-2] + ['--quiet', '--out', str(work / 'out_figures')])
     progress(f'offline CLI with figures: {with_figures:.1f} s')
@@ -119,6 +122,7 @@ def run(repeats: int = REPEATS) -> dict:
                 'paper_study_command': ' '.join(command[:2]) + ' --bags BAGS --models MODELS '
                                                                '--no-figures --quiet --out OUT',
                 'paper_study_s_runs': [round(w, 2) for w in walls],
+                'paper_study_cpu_s_runs': [round(c, 2) for c in cli_cpu],
                 'load_average_1m_cli_runs': [round(load_cli_before, 2),
                                              round(load_cli_after, 2)],
                 'paper_study_with_figures_s': round(with_figures, 2),
@@ -146,10 +150,15 @@ def _read_and_profile(trials, bags: Path, models: Path) -> tuple[float, list[dic
                     for (file, line, func), v in rows]
 
 
-def _timed(command: list[str]) -> float:
+def _timed(command: list[str], cpu_s: list[float] | None = None) -> float:
+    """Wall time of ``command``, s; appends its CPU time (user + system, s) to ``cpu_s``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
     proc = subprocess.run(command, capture_output=True, text=True)
     wall = time.monotonic() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if cpu_s is not None:
+        cpu_s.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     if proc.returncode != 0:
         raise RuntimeError(f'{" ".join(command)} exited {proc.returncode}: '
                            f'{proc.stderr.strip()[-400:]}')
