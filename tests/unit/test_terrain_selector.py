@@ -191,3 +191,12 @@ def test_committed_selector_loads():
     assert set(selector.model_names) == {'ecn_level', 'ecn_incline_5', 'ecn_incline_10',
                                          'ecn_decline_5', 'ecn_decline_10'}
     assert selector.card['weights_sha256']
+
+
+def test_strides_far_from_the_training_data_cast_no_vote():
+    angle, velocity = _gait([1.0] * 12, [0.5] * 12)
+    far = TerrainSelector(NAMES, _classifier(), SelectionConfig(max_input_distance=0.01))
+    picks = _run(far, angle, velocity)
+    assert set(picks) == {'ecn_level'} and far.rejected == far.strides >= 10
+    near = TerrainSelector(NAMES, _classifier(), SelectionConfig(max_input_distance=100.0))
+    assert _run(near, angle, velocity)[-1] == 'ecn_incline_5' and near.rejected == 0

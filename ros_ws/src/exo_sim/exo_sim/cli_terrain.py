@@ -43,6 +43,11 @@ def add_parser(sub) -> None:
     p.add_argument('--vote-probability', type=float, default=defaults.vote_probability,
                    help='class probability a stride needs to vote (default '
                         f'{defaults.vote_probability})')
+    p.add_argument('--distance-quantile', type=float, default=0.99,
+                   help='a stride farther from the training strides than this quantile of '
+                        'their distances casts no vote (default 0.99)')
+    p.add_argument('--no-distance-limit', action='store_true',
+                   help='every stride votes, however unlike the training data')
     p.add_argument('--seed', type=int, default=0, help='fit seed')
     p.add_argument('--workers', type=int, default=1, help='processes simulating the walks')
     p.set_defaults(func=run)
@@ -70,8 +75,11 @@ def run(args) -> int:
         generate(args.data, walks, workers=args.workers, progress=say)
         say(f'{len(write_sequences(args.data))} level -> ramp -> level sequences joined in '
             f'{args.data}/sequences')
+        quantile = None if args.no_distance_limit else args.distance_quantile
+        if quantile is not None and not 0.0 < quantile <= 1.0:
+            raise ValueError(f'--distance-quantile must be in (0, 1], found {quantile}')
         selector, record = train_selector(args.data, config=config, seed=args.seed,
-                                          progress=say)
+                                          distance_quantile=quantile, progress=say)
     except (ExoSimError, ValueError) as exc:
         print(f'exo-sim train-terrain: error: {exc}', file=sys.stderr)
         return 2
@@ -85,7 +93,7 @@ def run(args) -> int:
                 **record}
     clf = selector.classifier
     save_selector(args.out, model_names=selector.model_names, mean=clf.mean,
-                  scale=1.0 / clf.inv_scale, layers=clf.layers, config=config,
+                  scale=1.0 / clf.inv_scale, layers=clf.layers, config=selector.config,
                   training=training, metrics={'simulation': measured},
                   description='terrain of the last strides from the 32 kinematic features '
                               '(model:=auto); trained on simulated walks only')

@@ -27,6 +27,11 @@ another terrain or an uncertain stride starts the count again. Hence:
   wholly on the new terrain, i.e. within ``hysteresis_strides + 1`` strides of the change (the
   stride during which the terrain changed may vote either way).
 
+Out of distribution: with ``max_input_distance`` set, a stride whose standardized features lie
+farther than that from the training strides' mean (root mean square z-score) casts no vote and
+starts the count again, so a gait unlike every simulated one (a real wearer whose kinematics
+the simulator does not produce) keeps the model it has instead of being forced into a class.
+
 It starts (and restarts after :meth:`TerrainSelector.reset`) with ``initial_model``
 (``ecn_level``). A non-finite sample discards the stride in progress (a sensor fault is no gait).
 
@@ -96,6 +101,9 @@ class SelectionConfig:
     :param min_stride_s: shortest stride accepted, s (also the refractory time of a cut).
     :param max_stride_s: a longer stride is discarded, s.
     :param initial_model: model name at start and after a reset.
+    :param max_input_distance: a stride whose standardized features lie farther than this from
+        the training mean (root mean square of the z-scores) casts no vote: the classifier only
+        decides on gaits like those it was trained on; None = no limit.
     """
 
     hysteresis_strides: int = 2
@@ -103,21 +111,24 @@ class SelectionConfig:
     min_stride_s: float = 0.5
     max_stride_s: float = 2.5
     initial_model: str = 'ecn_level'
+    max_input_distance: float | None = None
 
     def __post_init__(self) -> None:
         ok = (isinstance(self.hysteresis_strides, int) and self.hysteresis_strides >= 1
               and 0.5 < self.vote_probability <= 1.0
-              and 0.1 <= self.min_stride_s < self.max_stride_s <= 10.0)
+              and 0.1 <= self.min_stride_s < self.max_stride_s <= 10.0
+              and (self.max_input_distance is None or self.max_input_distance > 0))
         if not ok:
             raise ValueError('selection settings out of range: need hysteresis_strides >= 1, '
                              '0.5 < vote_probability <= 1, 0.1 <= min_stride_s < max_stride_s '
-                             f'<= 10 s; found {self}')
+                             f'<= 10 s, max_input_distance > 0 or None; found {self}')
 
     def as_card(self) -> dict:
         """Card ``selection`` fields."""
         return {'hysteresis_strides': self.hysteresis_strides,
                 'vote_probability': self.vote_probability, 'min_stride_s': self.min_stride_s,
-                'max_stride_s': self.max_stride_s, 'initial_model': self.initial_model}
+                'max_stride_s': self.max_stride_s, 'initial_model': self.initial_model,
+                'max_input_distance': self.max_input_distance}
 
 
 class StrideAccumulator:
@@ -228,6 +239,11 @@ class StrideClassifier:
         self.layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64))
                        for w, b in layers]
 
+    def distance(self, stride_features: np.ndarray) -> np.ndarray:
+        """Root mean square z-score of (21,) or (S, 21) stride features: () or (S,)."""
+        z = (np.asarray(stride_features, dtype=np.float64) - self.mean) * self.inv_scale
+        return np.sqrt((z * z).mean(axis=-1))
+
     def probabilities(self, stride_features: np.ndarray) -> np.ndarray:
         """(21,) or (S, 21) stride features -> (C,) or (S, C) class probabilities."""
         x = (np.asarray(stride_features, dtype=np.float64) - self.mean) * self.inv_scale
@@ -290,6 +306,7 @@ class TerrainSelector:
         self._candidate: int | None = None
         self._votes = 0
         self.strides = 0
+        self.rejected = 0
         self.switches = 0
         self.last_probabilities: np.ndarray | None = None
 
@@ -319,7 +336,14 @@ class TerrainSelector:
             return self._current
         stride = self._acc.push(sample)
         if stride is not None:
-            self._vote(self.classifier.probabilities(stride))
+            limit = self.config.max_input_distance
+            if limit is not None and self.classifier.distance(stride) > limit:
+                self.strides += 1
+                self.rejected += 1
+                self.last_probabilities = None
+                self._candidate, self._votes = None, 0
+            else:
+                self._vote(self.classifier.probabilities(stride))
         return self._current
 
     def _vote(self, probabilities: np.ndarray) -> None:
@@ -383,7 +407,9 @@ def _selection(card: Mapping, card_path: Path) -> SelectionConfig:
             hysteresis_strides=raw['hysteresis_strides'],
             vote_probability=float(raw['vote_probability']),
             min_stride_s=float(raw['min_stride_s']), max_stride_s=float(raw['max_stride_s']),
-            initial_model=str(raw['initial_model']))
+            initial_model=str(raw['initial_model']),
+            max_input_distance=(None if raw.get('max_input_distance') is None
+                                else float(raw['max_input_distance'])))
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelError(str(card_path), f'bad selection settings ({exc})', 'selection',
                          'hysteresis_strides, vote_probability, min_stride_s, max_stride_s, '

@@ -43,13 +43,15 @@ class AutoPrediction:
 
     :param torque_nm: (N, 4) N*m, flexion-positive, JOINT_NAMES order (rows 0-2 warmup_fill).
     :param model: (N,) name of the model selected at each sample ('' where no command).
-    :param switches: model switches. :param strides: stride decisions the selector made.
+    :param switches: model switches. :param strides: strides the selector completed.
+    :param strides_rejected: of those, strides too unlike the training data to vote.
     """
 
     torque_nm: np.ndarray
     model: list[str]
     switches: int = 0
     strides: int = 0
+    strides_rejected: int = 0
     switch_samples: list[int] = field(default_factory=list)
 
     def summary(self) -> dict:
@@ -57,6 +59,7 @@ class AutoPrediction:
         counts = Counter(m for m in self.model if m)
         total = sum(counts.values())
         return {'switches': self.switches, 'strides': self.strides,
+                'strides_rejected': self.strides_rejected,
                 'switch_times_s': [round(i / SAMPLE_RATE_HZ, 2) for i in self.switch_samples],
                 'share_by_model': {m: round(c / total, 4) for m, c in sorted(counts.items())}}
 
@@ -78,6 +81,7 @@ def predict_auto_nm_arrays(selector: TerrainSelector, models: Mapping[str, Loade
                               switch_blend_s=switch_blend_s, network_delay_s=network_delay_s,
                               warmup_fill=warmup_fill, names=selector.model_names)
     pred.strides = selector.strides
+    pred.strides_rejected = selector.rejected
     return pred
 
 

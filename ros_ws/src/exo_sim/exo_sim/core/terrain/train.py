@@ -18,7 +18,7 @@ the switching latency on the level -> ramp -> level sequences, in strides after 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 import time
 from typing import Callable
@@ -37,6 +37,8 @@ from exo_sim.core.terrain.data import concatenate_at_strides, load_walk, TERRAIN
 WARMUP_S = 2.0
 #: Hidden widths tried (0 = no hidden layer: multinomial logistic regression).
 HIDDEN_CHOICES: tuple[int, ...] = (0, 16)
+#: Quantile of the training strides' input distances that limits a voting stride.
+DISTANCE_QUANTILE = 0.99
 #: Weight decays tried (times the sum of squared weights).
 WEIGHT_DECAYS: tuple[float, ...] = (1e-3, 1e-2, 1e-1)
 
@@ -280,9 +282,13 @@ def measure(selector: TerrainSelector, test: list[dict], transitions: list[dict]
 
 
 def train_selector(data_dir: str | Path, *, config: SelectionConfig = SelectionConfig(),
-                   seed: int = 0, progress: Callable[[str], None] | None = None
+                   seed: int = 0, distance_quantile: float | None = DISTANCE_QUANTILE,
+                   progress: Callable[[str], None] | None = None
                    ) -> tuple[TerrainSelector, dict]:
-    """Fit on the train split, choose the hidden width on a held-out training seed, measure.
+    """Fit on the train split, choose the settings leave-one-seed-out, measure.
+
+    ``distance_quantile``: the selector's ``max_input_distance`` becomes this quantile of the
+    training strides' distances (None keeps ``config``'s).
 
     :returns: the selector and a record (data counts, choice scores, measured figures).
     :raises ConfigError: no training walks in ``data_dir``.
@@ -299,6 +305,11 @@ def train_selector(data_dir: str | Path, *, config: SelectionConfig = SelectionC
         f'{decay:g}')
     clf = fit_classifier(train.features, train.label, hidden=hidden, seed=seed,
                          weight_decay=decay)
+    if distance_quantile is not None:
+        limit = float(np.quantile(clf.distance(train.features), distance_quantile))
+        config = replace(config, max_input_distance=round(limit, 4))
+        say(f'max input distance {limit:.3f} ({distance_quantile:g} quantile of the training '
+            'strides)')
     selector = TerrainSelector(tuple(MODEL_NAMES[t] for t in TERRAINS), clf, config)
     test = load_split(data_dir, 'test')
     transitions = load_split(data_dir, 'transition')
