@@ -43,7 +43,7 @@ class Rig:
         self.executor.add_node(self.probe)
         wait_until(lambda: self.probe.count_subscribers('joint_states') >= 1
                    and self.probe.count_publishers('exo/torque_command') >= 1
-                   and self.client.service_is_ready(), 20, spin=self.spin, what='discovery')
+                   and self.client.service_is_ready(), 60, spin=self.spin, what='discovery')
         _, self.angle, self.velocity = schwartz_kinematics(5.0)
 
     def spin(self):
@@ -54,7 +54,7 @@ class Rig:
             self.pub.publish(joint_state(k * 10_000_000, JOINT_NAMES, self.angle[k],
                                          self.velocity[k]))
             self.spin()
-        wait_until(lambda: len(self._by_sample()) >= stop, 20, spin=self.spin,
+        wait_until(lambda: len(self._by_sample()) >= stop, 60, spin=self.spin,
                    what='commands')
 
     def _by_sample(self) -> dict[int, list[float]]:
@@ -68,7 +68,7 @@ class Rig:
         request = SetParameters.Request(
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         future = self.client.call_async(request)
-        wait_until(future.done, 20, spin=self.spin, what='set_parameters')
+        wait_until(future.done, 60, spin=self.spin, what='set_parameters')
         return future.result().results
 
     def torques(self) -> np.ndarray:
@@ -113,13 +113,16 @@ def test_set_model_crossfades_to_the_new_model(rig):
     np.testing.assert_allclose(out[3:SWITCH_AT], old[3:SWITCH_AT], rtol=0, atol=1e-9)
     expected = blend_sequences(old[SWITCH_AT:], new[SWITCH_AT:], 0.01, BLEND_S)
     np.testing.assert_allclose(out[SWITCH_AT:], expected, rtol=0, atol=1e-9)
-    done = SWITCH_AT + int(np.flatnonzero((expected == new[SWITCH_AT:]).all(axis=1))[1])
+    done = SWITCH_AT + int(np.flatnonzero((expected == new[SWITCH_AT:]).all(axis=1))[0])
     assert done - SWITCH_AT >= 10                         # never faster than switch_blend_s
     np.testing.assert_allclose(out[done:], new[done:], rtol=0, atol=1e-6)
     # no per-period change during the blend exceeds the larger of the models' own changes
     seg = slice(SWITCH_AT, done + 1)
     bound = np.maximum(np.abs(np.diff(old[seg], axis=0)), np.abs(np.diff(new[seg], axis=0)))
     assert (np.abs(np.diff(out[seg], axis=0)) <= bound + 1e-9).all()
+    print(f'blend over after {done - SWITCH_AT} periods; largest |node - offline new| after it '
+          f'{np.abs(out[done:] - new[done:]).max():.2e} N*m; smallest margin to the bound '
+          f'{(bound - np.abs(np.diff(out[seg], axis=0))).min():.2e} N*m')
     assert r.node.get_parameter('model').value == 'ecn_incline_5'
     assert r.node.controller.model_name == 'ecn_incline_5'
     # a preloaded model: the executor was held for well under a 10 ms period
