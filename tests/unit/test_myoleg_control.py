@@ -48,3 +48,15 @@ def test_simbicon_stance_hip_balances_trunk_minus_swing_hip():
     tau = ctrl.desired_torque(bias, q + 0.05, qd)
     trunk = -(ctrl.gains.kp_trunk_nm_rad_kg * 0.05 + ctrl.gains.kd_trunk_nms_rad_kg * 0.2) * MASS
     assert tau[1] == np.float64(trunk - tau[0])
+
+
+def test_an_early_touchdown_moves_the_phase_to_the_heel_strike():
+    ctrl, gait = _controller(phase_reset_window=0.2)
+    period = gait.stride_period_s
+    ctrl.torque_bias(0.0, 0.0, 0.0, 1.2, np.array([0.0, 600.0]))      # right stance
+    t = 0.9 * period                                                  # right own phase 0.9
+    ctrl.torque_bias(t - 0.01, 0.0, 0.0, 1.2, np.array([600.0, 0.0]))  # right in swing
+    ctrl.torque_bias(t, 0.0, 0.0, 1.2, np.array([600.0, 600.0]))      # right touches down
+    assert ctrl.phase(t) % 1.0 == np.float64(0.0) or abs(ctrl.phase(t) - 1.0) < 1e-9
+    ctrl.reset()
+    assert ctrl.phase(t) == t / period

@@ -238,6 +238,7 @@ class MyoLegRunner:
         """Start at the reference pose of phase 0 with the commanded forward speed."""
         q, qd = self.command_gait.joint_targets(0.0)
         self.sim.reset_to(q, qd, speed_mps=self.config.speed_mps)
+        self.controller.reset()
         self.fell = False
 
     @property

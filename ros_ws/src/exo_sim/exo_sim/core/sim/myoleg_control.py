@@ -41,6 +41,8 @@ class TrackingGains:
     :param kp_trunk_nm_rad_kg, kd_trunk_nms_rad_kg: trunk pitch PD per kg body mass.
     :param foot_placement_rad_per_mps: ``c_v`` of the swing-hip target.
     :param contact_n: a foot is loaded above this normal force, N.
+    :param phase_reset_window: a touchdown within this many cycles of a leg's expected heel
+        strike moves the gait phase to it (0 = clock only).
     :param simbicon_stance: the loaded hips give only the trunk torque minus the swing hip's
         torque (SIMBICON) instead of tracking the reference plus the trunk torque.
     """
@@ -53,6 +55,7 @@ class TrackingGains:
     foot_placement_rad_per_mps: float = 0.3
     contact_n: float = 20.0
     simbicon_stance: bool = False
+    phase_reset_window: float = 0.0
 
 
 class ReferenceTrackingController:
@@ -74,10 +77,35 @@ class ReferenceTrackingController:
         self._moments = _moment_curves(gait)
         self._single = -1
         self._trunk_nm = 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the phase corrections and the contact history (a new walk)."""
+        self._phase_offset = 0.0
+        self._was_loaded: np.ndarray | None = None
 
     def phase(self, time_s: float) -> float:
-        """Gait phase in cycles since the start (0 = right heel strike)."""
-        return time_s / self.gait.stride_period_s
+        """Gait phase in cycles since the start (0 = right heel strike).
+
+        The clock's phase plus the corrections made at heel strikes (``phase_reset``).
+        """
+        return time_s / self.gait.stride_period_s + self._phase_offset
+
+    def _reset_phase_at_heel_strike(self, time_s: float, loaded: np.ndarray) -> None:
+        """Move the phase so that a leg touching down is at its heel strike (own phase 0).
+
+        Only touchdowns within ``phase_reset_window`` of the expected one count.
+        """
+        w = self.gains.phase_reset_window
+        if self._was_loaded is not None:
+            for side, lead in ((0, 0.5), (1, 0.0)):  # left runs half a cycle later
+                if loaded[side] and not self._was_loaded[side]:
+                    own = (self.phase(time_s) + lead) % 1.0
+                    if own >= 1.0 - w:
+                        self._phase_offset += 1.0 - own
+                    elif own <= w:
+                        self._phase_offset -= own
+        self._was_loaded = loaded.copy()
 
     def torque_bias(self, time_s: float, pitch_rad: float, pitch_rate_rad_s: float,
                     forward_speed_mps: float, foot_force_n: np.ndarray) -> np.ndarray:
@@ -92,6 +120,10 @@ class ReferenceTrackingController:
         :param foot_force_n: (2,) left, right normal ground force, N.
         """
         g = self.gains
+        force = np.asarray(foot_force_n, dtype=float)
+        loaded = force > g.contact_n
+        if g.phase_reset_window > 0.0:
+            self._reset_phase_at_heel_strike(time_s, loaded)
         phase = self.phase(time_s)
         q_ref, qd_ref = self.gait.joint_targets(phase)
         # the reference hip is the thigh relative to an upright trunk; the hip joint is
@@ -103,8 +135,6 @@ class ReferenceTrackingController:
         q_ref[_HIPS[~stance]] += pitch_rad + swing_shift
         bias = self.kp * q_ref + self.kd * qd_ref
         bias += g.feedforward * self.mass_kg * _moments_at(self._moments, phase)
-        force = np.asarray(foot_force_n, dtype=float)
-        loaded = force > g.contact_n
         self._single = -1
         self._trunk_nm = -(g.kp_trunk_nm_rad_kg * pitch_rad + g.kd_trunk_nms_rad_kg
                            * pitch_rate_rad_s) * self.mass_kg
