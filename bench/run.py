@@ -74,6 +74,11 @@ def _sim():
     return sim.run()
 
 
+def _sim_myoleg():
+    from bench import sim_myoleg
+    return sim_myoleg.run()
+
+
 def _training():
     from bench import training
     return training.run()
@@ -88,6 +93,7 @@ BENCHMARKS = {
     'replay_max_rate': (_replay, ('replay_max_rate',)),
     'offline': (_offline, ('offline_samples_per_s', 'paper_study_s')),
     'sim': (_sim, ('sim_real_time_factor',)),
+    'sim_myoleg': (_sim_myoleg, ('sim_myoleg_real_time_factor',)),
     'training': (_training, ('training_steps_per_s',)),
 }
 
