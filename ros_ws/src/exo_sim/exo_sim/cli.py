@@ -2,7 +2,9 @@
 
 Subcommands: ``train-hcn`` (PPO human policy), ``publish-policy``, ``train-ecn``, ``walk`` (one
 simulated trial), ``walk-table``, ``train-mcn`` and ``mcn-check`` (musculoskeletal tier,
-docs/musculoskeletal.md).
+docs/musculoskeletal.md); the pipeline steps ``select-hcn``, ``average-ppo``
+(:mod:`exo_sim.cli_hcn_steps`), ``ecn-sim-table`` and ``train-ecn-all``
+(:mod:`exo_sim.cli_ecn_steps`).
 
 Examples::
 
