@@ -122,11 +122,14 @@ def run_node(name: str, make_node: Callable[[], N],
     apply_localhost_discovery_default()
     rclpy.init(args=args)
     try:
-        spinner = make_executor(executor)
+        kind = executor_kind() if executor is None else executor
+        if kind not in EXECUTORS:
+            raise ValueError(f'executor: expected one of {", ".join(EXECUTORS)}, found {kind!r}')
     except ValueError as exc:
         print(f'{name}: cannot start: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    spinner = make_executor(kind)
     try:
         node = make_node()
     except startup_errors as exc:
