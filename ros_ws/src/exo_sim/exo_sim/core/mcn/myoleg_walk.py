@@ -93,7 +93,14 @@ class MyoLegHumanSim:
         self.compensate_activation = compensate_activation
         self.limit_nm = np.array([BIO_LIMIT_PER_KG[joint_kind(j)] for j in LEG_JOINTS]) \
             * self.body.mass_kg
-        self._tau_act, self._tau_deact = ACTIVATION_TIME_CONSTANTS_S
+        tau_act, tau_deact = ACTIVATION_TIME_CONSTANTS_S
+        self._k_act = tau_act / options.physics_dt_s
+        self._k_deact = tau_deact / options.physics_dt_s
+        adr = self.body.act_adr
+        # the muscles' activation states as a slice when contiguous (cheaper than an index)
+        self._act = (slice(int(adr[0]), int(adr[-1]) + 1)
+                     if adr is not None and np.array_equal(adr, np.arange(adr[0], adr[-1] + 1))
+                     else adr)
         self.time_s = 0.0
         self.standing_pelvis_z_m = 0.0
         self._grf = np.zeros(2)
@@ -136,10 +143,12 @@ class MyoLegHumanSim:
                 or abs(pitch) > FALL_PITCH_RAD)
 
     def _excitation(self, act: np.ndarray, target: np.ndarray) -> np.ndarray:
-        up = target > act
-        tau = np.where(up, self._tau_act * (0.5 + 1.5 * act),
-                       self._tau_deact / (0.5 + 1.5 * act))
-        return np.clip(act + tau * (target - act) / self.options.physics_dt_s, 0.0, 1.0)
+        # MuJoCo's muscle time constant: tau_act (0.5 + 1.5 a) rising, tau_deact / (0.5 + 1.5 a)
+        # falling; ctrl = a + tau (target - a) / dt reaches the target in one step
+        f = 0.5 + 1.5 * act
+        gain = np.where(target > act, self._k_act * f, self._k_deact / f)
+        e = act + gain * (target - act)
+        return np.minimum(np.maximum(e, 0.0, out=e), 1.0, out=e)
 
     # ----- stepping
     def step(self, controller: ReferenceTrackingController,
@@ -171,7 +180,7 @@ class MyoLegHumanSim:
             q, qd = d.qpos[b.qadr], d.qvel[b.dadr]
             raw = controller.desired_torque(bias, q, qd)
             raw[_EXO_IN_LEG] -= exo
-            des = np.clip(raw, -self.limit_nm, self.limit_nm)
+            des = np.minimum(np.maximum(raw, -self.limit_nm), self.limit_nm)
             # the MCN's input (network.mcn_inputs) written into one buffer
             x[:6] = q * (1.0 / ANGLE_SCALE_RAD)
             x[6:12] = qd * (1.0 / VELOCITY_SCALE_RAD_S)
@@ -179,8 +188,8 @@ class MyoLegHumanSim:
             a = self.mcn.forward_inputs(x)
             if b.act_adr is not None:
                 if self._fresh:
-                    d.act[b.act_adr] = a
-                d.ctrl[b.muscle_ids] = (self._excitation(d.act[b.act_adr], a)
+                    d.act[self._act] = a
+                d.ctrl[b.muscle_ids] = (self._excitation(d.act[self._act], a)
                                         if self.compensate_activation else a)
             else:
                 d.ctrl[b.muscle_ids] = a
@@ -191,7 +200,7 @@ class MyoLegHumanSim:
             # q is a copy of the pre-step angles
             bio = b.leg_torque(q, d.qfrc_actuator)
             bio[_EXO_IN_LEG] -= exo
-            act = d.act[b.act_adr] if b.act_adr is not None else a
+            act = d.act[self._act] if b.act_adr is not None else a
             sums['bio_nm'] += bio
             sums['exo_nm'] += exo
             sums['desired_nm'] += des
