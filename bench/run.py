@@ -252,7 +252,9 @@ def markdown(results: dict) -> str:
          tim_load),
         ('EcnController.step in ecn_node at 100 Hz, p50 / p99',
          f"{_fmt(step.get('p50'), ' us')} / {_fmt(step.get('p99'), ' us')}", '<= 50 / 150 us',
-         note('controller_step_us', _step_note(results))),
+         note('controller_step_us', _step_note(results)), _step_runs(results),
+         _load_cell((results.get('controller_step_detail') or {}).get(
+             'load_average_1m_per_run'))),
         ('replay -> ecn_node -> evaluator, max loss-free rate',
          _fmt(results.get('replay_max_rate'), 'x'), '>= 50x',
          note('replay_max_rate', _replay_note(results)), 'one run per rate',
@@ -396,6 +398,14 @@ def _training_runs(results: dict) -> str:
 def _training_loads(results: dict) -> list:
     runs = (results.get('training_detail') or {}).get('runs') or {}
     return [v for rs in runs.values() for r in rs for v in r.get('load_average_1m', [])]
+
+
+def _step_runs(results: dict) -> str:
+    """Per-round in-node p50s of the current step as ``min / median / max``."""
+    from bench.stats import min_median_max
+    detail = results.get('controller_step_detail') or {}
+    rounds = ((detail.get('current') or {}).get('in_node_100hz') or {}).get('p50_per_round')
+    return _mmm(min_median_max(rounds or []), ' us', 1, 'p50 ')
 
 
 def _training_note(results: dict) -> str:
