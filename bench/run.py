@@ -265,8 +265,7 @@ def markdown(results: dict) -> str:
          _mmm(_runs(off.get('samples_per_s_runs')), '', 0),
          _load_cell(off.get('load_average_1m_timed_runs'))),
         ('paper-sized study (9 x 9 x 20 s), exo-eval evaluate', _fmt(
-            results.get('paper_study_s'), ' s'), '<= 3 s', note('paper_study_s', 'wall time, '
-                                                                '--no-figures'),
+            results.get('paper_study_s'), ' s'), '<= 3 s', note('paper_study_s', _study_note(off)),
          _mmm(_runs(off.get('paper_study_s_runs')), ' s', 2),
          _load_cell(off.get('load_average_1m_cli_runs'))),
         ('simulation with human policy, real-time factor',
@@ -344,6 +343,18 @@ def _step_note(results: dict) -> str:
             f"{detail['baseline_commit']} in the same run: {base['in_node_100hz']['p50']} / "
             f"{base['in_node_100hz']['p99']} us in the node, {base['hot']['p50']} us hot; "
             f'load average {min(loads)}-{max(loads)}')
+
+
+def _study_note(off: dict) -> str:
+    """Notes of the paper-sized study row: what is timed, its CPU time, the bag reading."""
+    from bench.stats import median
+    text = 'wall time, --no-figures'
+    cpu = off.get('paper_study_cpu_s_runs')
+    if cpu:
+        text += f'; CPU (user + system) {median(cpu):.2f} s median'
+    if off.get('read_all_bags_s') is not None:
+        text += f"; reading the 81 bags {off['read_all_bags_s']} s in-process"
+    return text
 
 
 def _runs(values) -> dict | None:
