@@ -13,6 +13,7 @@ from exo_controller.core.mlp_folder import environment_versions, load_mlp_folder
     MlpFolderSpec, save_mlp_folder, SHA256_FIELD, UnverifiedWeightsWarning
 from exo_controller.core.model_io import load_model, save_model
 from exo_controller.core.network import make_network
+from exo_controller.core.terrain_selector import TerrainSelector
 from exo_sim.core.errors import ExoSimError, McnFileError, PolicyFileError
 from exo_sim.core.mcn.myoleg_mcn import load_myoleg_mcn
 from exo_sim.core.mcn.network import load_mcn
@@ -32,6 +33,8 @@ def _committed_folders():
             folders.append((card.parent, load_mcn))
         elif card.parent.name == 'mcn_myoleg':
             folders.append((card.parent, load_myoleg_mcn))
+        elif card.parent.name == 'terrain_selector':
+            folders.append((card.parent, TerrainSelector.from_folder))
         else:
             folders.append((card.parent, load_model))
     return folders
@@ -47,8 +50,9 @@ def _policy(seed=0):
 
 def test_every_committed_card_carries_the_digest_of_its_weights():
     folders = _committed_folders()
-    # 5 ECNs, the MCN, the MyoLeg MCN, the human policy and the 7 of the pool
-    assert len(folders) == 15
+    # 5 ECNs, the MCN, the MyoLeg MCN, the terrain selector, the human policy and the 7 of the
+    # pool
+    assert len(folders) == 16
     with warnings.catch_warnings():
         warnings.simplefilter('error', UnverifiedWeightsWarning)
         for folder, loader in folders:

@@ -35,8 +35,10 @@ def add_parser(sub) -> None:
     p.add_argument('--walks-per-seed', type=int, default=5,
                    help='walks per terrain and data seed (default 5)')
     p.add_argument('--duration', type=float, default=15.0, help='simulated s per walk')
-    p.add_argument('--transitions-per-ramp', type=int, default=3,
-                   help='level -> ramp -> level sequences per ramp terrain (default 3)')
+    p.add_argument('--transitions-per-ramp', type=int, default=2,
+                   help='level -> ramp -> level sequences per ramp terrain (default 2)')
+    p.add_argument('--test-walks-per-seed', type=int, default=3,
+                   help='held-back walks per terrain and test seed (default 3)')
     p.add_argument('--hysteresis-strides', type=int, default=defaults.hysteresis_strides,
                    help='consecutive confident stride votes needed to switch (default '
                         f'{defaults.hysteresis_strides})')
@@ -67,7 +69,9 @@ def run(args) -> int:
     try:
         config = SelectionConfig(hysteresis_strides=args.hysteresis_strides,
                                  vote_probability=args.vote_probability)
-        walks = default_walks(walks_per_seed=args.walks_per_seed, duration_s=args.duration,
+        walks = default_walks(walks_per_seed=args.walks_per_seed,
+                              test_walks_per_seed=args.test_walks_per_seed,
+                              duration_s=args.duration,
                               transitions_per_ramp=args.transitions_per_ramp,
                               transition_part_s=min(args.duration, 10.0))
         say(f'{len(walks)} walks, {sum(w.episode.duration_s for w in walks):.0f} simulated s '
@@ -87,7 +91,9 @@ def run(args) -> int:
     training = {'command': 'exo-sim ' + shlex.join(sys.argv[1:]) if sys.argv[1:] else None,
                 'data': {'train_seeds': list(TRAIN_SEEDS), 'test_seeds': list(TEST_SEEDS),
                          'transition_seed': TRANSITION_SEED,
-                         'walks_per_seed': args.walks_per_seed, 'walk_s': args.duration,
+                         'walks_per_seed': args.walks_per_seed,
+                         'test_walks_per_seed': args.test_walks_per_seed,
+                         'walk_s': args.duration,
                          'transitions_per_ramp': args.transitions_per_ramp,
                          'source': 'exo_sim.core.terrain.data (planar human, SimRunner)'},
                 **record}
