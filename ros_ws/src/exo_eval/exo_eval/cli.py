@@ -5,8 +5,8 @@ Subcommands: ``convert gt24``, ``convert opensim``, ``convert ensemble``
 (:mod:`exo_eval.cli_transfer`), ``gait-check`` (:mod:`exo_eval.cli_gait_check`) and
 ``tune-delay`` (:mod:`exo_eval.cli_tune_delay`), ``ros-replay`` (:mod:`exo_eval.cli_ros_replay`);
 the study steps ``bag-classes``, ``delay-input``, ``doc-tables``, ``card-metrics``
-(:mod:`exo_eval.cli_ecn_reports`) and ``sample-bags`` (:mod:`exo_eval.cli_sample_bags`). Exit
-code 0 on success, 2 on bad input.
+(:mod:`exo_eval.cli_ecn_reports`) and ``sample-bags`` (:mod:`exo_eval.cli_sample_bags`);
+``terrain-check`` (:mod:`exo_eval.cli_terrain_check`). Exit code 0 on success, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ import sys
 def build_parser() -> argparse.ArgumentParser:
     """Return the full ``exo-eval`` argument parser."""
     from exo_eval import (cli_convert, cli_ecn_reports, cli_evaluate, cli_gait_check,
-                          cli_ros_replay, cli_sample_bags, cli_transfer, cli_tune_delay)
+                          cli_ros_replay, cli_sample_bags, cli_terrain_check, cli_transfer,
+                          cli_tune_delay)
 
     parser = argparse.ArgumentParser(prog='exo-eval', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -30,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_ros_replay.add_parser(sub)
     cli_ecn_reports.add_parsers(sub)
     cli_sample_bags.add_parser(sub)
+    cli_terrain_check.add_parser(sub)
     return parser
 
 

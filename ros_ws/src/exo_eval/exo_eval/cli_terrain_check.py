@@ -1,8 +1,8 @@
-"""``terrain-check``: automatic terrain selection on the selector's held-back simulated walks.
+"""``exo-eval terrain-check``: automatic terrain selection on held-back simulated walks.
 
 ::
 
-    python -m exo_eval.cli_terrain_check --walks runs/terrain_data --models models --out DIR
+    exo-eval terrain-check --walks runs/terrain_data --models models --out DIR
 
 Reads the walk files of ``exo-sim train-terrain`` (``--walks``: ``test_*.npz`` and
 ``sequences/sequence_q*.npz``; arrays ``angle_rad``, ``velocity_rad_s``, ``bio_nm`` (N, 4) at
@@ -42,11 +42,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         'terrain-check', help='automatic terrain selection on held-back simulated walks',
         description=cli_help.description(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    _arguments(parser)
-    return parser
-
-
-def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--walks', required=True, type=Path,
                         help='data folder of exo-sim train-terrain')
     parser.add_argument('--models', required=True, type=Path,
@@ -55,6 +50,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help='crossfade time of a switch, s (default 0.1)')
     parser.add_argument('--out', required=True, type=Path, help='output folder')
     parser.set_defaults(func=run)
+    return parser
 
 
 def walk_trial(path: Path, *, subject: str | None = None, condition: str | None = None):
@@ -187,17 +183,3 @@ def run(args: argparse.Namespace) -> int:
     print(f'terrain-check: {len(auto)} test walks and {len(rows)} sequences with auto '
           f'selection in {time.perf_counter() - start:.1f} s; wrote {args.out}')
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Run as ``python -m exo_eval.cli_terrain_check``."""
-    parser = argparse.ArgumentParser(prog='terrain-check',
-                                     description=cli_help.description(__doc__),
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    _arguments(parser)
-    args = parser.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -10,7 +10,7 @@ Step 1 simulates the walks of :func:`exo_sim.core.terrain.data.default_walks` in
 (one file per walk; walks already there are kept, so an interrupted run resumes). Step 2 fits
 the classifier on the training seeds, measures it on the held-back test seeds and on the
 level -> ramp -> level sequences (:mod:`exo_sim.core.terrain.train`; the joined sequences go to
-``--data``/sequences for ``python -m exo_eval.cli_terrain_check``), and writes the selector
+``--data``/sequences for ``exo-eval terrain-check``), and writes the selector
 folder with a card holding the command, the data and the measured figures. Progress on stdout,
 then a one-line summary.
 """
