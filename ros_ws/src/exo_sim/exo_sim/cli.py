@@ -49,6 +49,10 @@ def _add_train(sub) -> None:
     p.add_argument('--corner-envs', type=int, default=0,
                    help='environments that draw small bodies, 1.7-2.0 m/s, +5/+10 deg '
                         'beyond the curriculum (train.CORNER_RANGES; default 0)')
+    p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
+                   help='human model: planar (torque-driven; default) or myoleg (80 muscles: '
+                        'a residual policy on its reference-tracking controller, random exo '
+                        'assistance; hcn/myoleg_env.py)')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     add_scale_out_options(p, 'processes (or Ray actors) stepping the environments, at most '
@@ -60,6 +64,8 @@ def _stop_on_sigterm(signum, frame) -> None:
     raise KeyboardInterrupt(f'signal {signum}')
 
 
+#: Initial log standard deviation of the myoleg human's residual actions.
+MYOLEG_LOG_STD_INIT = -1.5
 #: Times train-hcn resumes from its last checkpoint after losing an environment worker.
 WORKER_LOSS_RESUMES = 3
 
@@ -80,7 +86,11 @@ def _run_train(args) -> int:
               'speed_input_range_mps': tuple(args.speed_input_range),
               'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
                                   if args.late_slopes else None),
-              'corner_envs': args.corner_envs, 'ray_address': args.ray_address}
+              'corner_envs': args.corner_envs, 'ray_address': args.ray_address,
+              'human': args.human}
+    if args.human == 'myoleg':
+        # the residual starts near the controller alone: action noise std 0.22 (x 0.5 N*m/kg)
+        common['log_std_init'] = MYOLEG_LOG_STD_INIT
     # run size: the CI smoke's, or the options'
     size = ({'total_steps': 512, 'n_envs': 2, 'n_steps': 128, 'batch_size': 128, 'n_epochs': 2,
              'checkpoint_s': 1e9} if args.smoke else

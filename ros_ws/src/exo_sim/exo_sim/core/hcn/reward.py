@@ -115,6 +115,14 @@ REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec
 )})
 
 
+#: The MyoLeg environment's reward (:mod:`exo_sim.core.hcn.myoleg_env`): version 3's stride
+#: speed and posture terms, the moment term 0.10 on the joint's total (biological + exo)
+#: moment, and pose 0.35, velocity 0.05, speed 0.20, upright 0.10, contact 0.10, grf 0.05,
+#: effort 0.05; its version number is its own (not one of REWARD_VERSIONS).
+MYOLEG_REWARD_SPEC = RewardSpec(1, _weights(pose=0.35, contact=0.10, effort=0.05, moment=0.10),
+                                **_STRIDE_SPEED, moment_max_slope_deg=5.0)
+
+
 def reward_spec(version: int) -> RewardSpec:
     """Return the frozen spec of a reward version.
 

@@ -50,7 +50,7 @@ import numpy as np
 from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, TaskRanges
 from exo_sim.core.hcn.reward import REWARD_VERSION
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.scale.workers import check_ray_address, check_workers
+from exo_sim.core.scale.workers import check_ray_address, check_rollout_mode, check_workers
 from exo_sim.core.hcn.policy import save_policy, WalkPolicy
 from exo_sim.core.sim.speed_regulator import SpeedRegulatorConfig
 
@@ -106,10 +106,23 @@ class TrainConfig:
     workers: int = 1
     #: Ray cluster of the environment actors ('local', 'auto' or HOST:PORT), None = no Ray
     ray_address: str | None = None
+    #: 'lockstep' (the learner steps the workers' environments; weights independent of
+    #: ``workers``) or 'worker' (each worker collects its whole rollout segment with a policy
+    #: copy: exo_sim.core.scale.rollout; weights depend on ``workers``)
+    rollout: str = 'lockstep'
+    #: the human model: 'planar' (ExoWalkEnv) or 'myoleg' (hcn.myoleg_env.MyoLegWalkEnv: a
+    #: residual on its reference-tracking controller, random exo assistance; its own reward)
+    human: str = 'planar'
 
     def __post_init__(self) -> None:
         check_workers(self.workers)
         check_ray_address(self.ray_address)
+        check_rollout_mode(self.rollout)
+        if self.human not in HUMANS:
+            raise ConfigError(f'human must be one of {HUMANS}, got {self.human!r}')
+        if self.human == 'myoleg' and self.speed_regulation:
+            raise ConfigError('speed_regulation is not available for the myoleg human (its '
+                              'controller takes the commanded speed)')
         if not 0 <= self.corner_envs < self.n_envs:
             raise ConfigError(f'corner_envs must be in [0, n_envs - 1] = [0, {self.n_envs - 1}]'
                               f', got {self.corner_envs}')
@@ -120,6 +133,21 @@ class TrainConfig:
             return None
         lo, hi = self.speed_input_range_mps
         return SpeedRegulatorConfig(min_input_mps=lo, max_input_mps=hi)
+
+
+#: the human models train() can train
+HUMANS = ('planar', 'myoleg')
+
+
+def make_env(cfg: TrainConfig):
+    """Return a new training environment of ``cfg.human`` at curriculum stage 0."""
+    if cfg.human == 'myoleg':
+        from exo_sim.core.hcn.myoleg_env import MyoLegWalkEnv
+        return MyoLegWalkEnv(STAGES[0][1], max_episode_steps=cfg.max_episode_steps,
+                             assist_scale=cfg.assist_start)
+    return ExoWalkEnv(STAGES[0][1], max_episode_steps=cfg.max_episode_steps,
+                      assist_scale=cfg.assist_start, reward_version=cfg.reward_version,
+                      speed_regulator=cfg.regulator_config())
 
 
 def stage_for(p: float) -> tuple[int, TaskRanges]:
@@ -246,18 +274,20 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
 
     def make(i: int):
         def _f():
-            env = ExoWalkEnv(STAGES[0][1], max_episode_steps=cfg.max_episode_steps,
-                             assist_scale=cfg.assist_start,
-                             reward_version=cfg.reward_version,
-                             speed_regulator=cfg.regulator_config())
+            env = make_env(cfg)
             env.reset(seed=cfg.seed * 1000 + i)
             return env
         return _f
 
     state_path = out / 'train_state.json'
     state = read_train_state(state_path) if cfg.resume and state_path.is_file() else None
+    algo = PPO
+    if cfg.rollout == 'worker':
+        from exo_sim.core.scale import rollout
+        algo = rollout.RolloutPPO
     venv = VecNormalize(make_vec_env([make(i) for i in range(cfg.n_envs)], workers=cfg.workers,
-                                     ray_address=cfg.ray_address), norm_obs=True,
+                                     ray_address=cfg.ray_address,
+                                     grouped=cfg.rollout == 'worker'), norm_obs=True,
                         norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
     model = None
     curriculum_steps = cfg.curriculum_steps or cfg.total_steps
@@ -269,7 +299,7 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
             # a resumed job uses this config's learning rate (constant), e.g. a lower one to
             # settle a long run; the default equals the first job's
             lr = cfg.learning_rate
-            model = PPO.load(last, env=venv, device='cpu', custom_objects={
+            model = algo.load(last, env=venv, device='cpu', custom_objects={
                 'learning_rate': lr, 'lr_schedule': lambda _progress: lr})
             _load_vecnorm_state(venv, json.loads(Path(state['last_vecnorm']).read_text()))
             if model.seed != cfg.seed:
@@ -279,12 +309,13 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
                 model.set_random_seed(cfg.seed)
             print(f'resumed from {last} at {model.num_timesteps} steps', flush=True)
     if model is None:
-        model = PPO('MlpPolicy', venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
-                    n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
-                    gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
-                    device='cpu', verbose=0,
-                    policy_kwargs={'net_arch': {'pi': list(cfg.hidden), 'vf': list(cfg.hidden)},
-                                   'log_std_init': cfg.log_std_init})
+        model = algo('MlpPolicy', venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+                     n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
+                     gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=cfg.seed,
+                     device='cpu', verbose=0,
+                     policy_kwargs={'net_arch': {'pi': list(cfg.hidden),
+                                                 'vf': list(cfg.hidden)},
+                                    'log_std_init': cfg.log_std_init})
     t0 = time.time()
     log_path = out / 'progress.csv'
     new_log = not log_path.is_file() or not cfg.resume
