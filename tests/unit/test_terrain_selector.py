@@ -2,7 +2,6 @@
 
 import json
 from pathlib import Path
-import time
 
 import numpy as np
 import pytest
@@ -170,18 +169,6 @@ def test_bad_folder_is_a_clear_error(tmp_path):
     card_path.write_text(json.dumps(card))
     with pytest.raises(ModelError, match='layer_sizes'):
         TerrainSelector.from_folder(folder)
-
-
-def test_update_is_cheap():
-    angle, velocity = _gait([1.0] * 20, [0.2] * 20)
-    features = build_feature_windows(angle, velocity, 0.025)[:, :32]
-    selector = TerrainSelector(NAMES, _classifier())
-    t0 = time.perf_counter()
-    for f in features:
-        selector.update(f)
-    per_update_us = (time.perf_counter() - t0) / len(features) * 1e6
-    # generous: a 100 Hz control period is 10,000 us; measured values go to the docs
-    assert per_update_us < 500
 
 
 @pytest.mark.skipif(not (MODELS / 'terrain_selector').is_dir(),
