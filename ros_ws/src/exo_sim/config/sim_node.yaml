@@ -38,3 +38,9 @@ sim_node:
     # Outer PI speed loop: the policy's speed input is adjusted so that the mean speed follows
     # speed_mps (false = unchanged). (read-only while running)
     speed_regulation: true
+    # Human model: 'planar' (torque-driven, the trained policy) or 'myoleg' (myo-sim 80-muscle
+    # legs: reference-tracking controller and MCN, falls within about 1 s; policy unused). [one
+    # of 'planar', 'myoleg'] (read-only while running)
+    human: planar
+    # MyoLeg MCN folder for human 'myoleg' ('' = models/mcn_myoleg). (read-only while running)
+    mcn: ""

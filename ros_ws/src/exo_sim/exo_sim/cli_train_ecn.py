@@ -60,6 +60,9 @@ def add_parser(sub) -> None:
                    '30; 0 = ship the trained network, needs --ensemble 1)')
     p.add_argument('--distill-steps', type=int, default=6000,
                    help='Adam steps of the distillation fit (default 6000)')
+    p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
+                   help='human model, as exo-sim walk --human; only planar can train an ECN '
+                   'yet (myoleg is refused: no trained MyoLeg human policy is shipped)')
     p.add_argument('--smoke', action='store_true',
                    help='CI smoke: 1 iteration, 2 episodes of 2 s, 200 Adam steps per '
                    'network, distillation on 1 episode with 100 steps')
@@ -75,6 +78,14 @@ def run(args) -> int:
     from exo_sim.core.ecn.grid import parse_seeds, parse_terrains
     from exo_sim.core.ecn.training import train_ecn, TrainEcnConfig
     from exo_sim.core.errors import ExoSimError
+    if args.human != 'planar':
+        # the ECN's episodes need a human that walks for episode_s; the MyoLeg human falls
+        # within about a second (docs/musculoskeletal.md)
+        print(f'exo-sim train-ecn: --human {args.human} cannot train an ECN yet: its episodes '
+              'need a human that walks for --episode-s, and the MyoLeg human (reference-'
+              'tracking controller) falls within about 1 s; use --human planar',
+              file=sys.stderr)
+        return 2
     try:
         terrains = parse_terrains(args.terrain)
         seeds = parse_seeds(args.seeds) if args.seeds is not None else [args.seed]

@@ -46,6 +46,11 @@ def add_parser(sub) -> None:
                    help='comma-separated, deg (write --slopes=-5,0,5 for negative values)')
     t.add_argument('--no-speed-regulation', action='store_true',
                    help='give the policy the commanded speed unchanged (no outer speed loop)')
+    t.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
+                   help='human model, as exo-sim walk --human (myoleg: reference-tracking '
+                   'controller + MCN; --policy is not used)')
+    t.add_argument('--mcn', default=None,
+                   help='MyoLeg MCN folder for --human myoleg (default models/mcn_myoleg)')
     t.add_argument('--out', required=True, help='output folder (table.json, table.md)')
     from exo_sim.cli_options import add_scale_out_options
     add_scale_out_options(t, 'walks run at once, each in its own process (or Ray task); the '
@@ -78,13 +83,21 @@ def run_table(args) -> int:
         except ExoControllerError as err:
             print(f'exo-sim walk-table: cannot load ECN {args.ecn!r}: {err}', file=sys.stderr)
             return 2
+    if args.human == 'myoleg':
+        from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
+        try:  # once here, as the ECN: a missing or bad MCN is one message
+            load_myoleg_mcn(args.mcn or default_myoleg_mcn_dir())
+        except ExoSimError as err:
+            print(f'exo-sim walk-table: --human myoleg: cannot load the MyoLeg MCN: {err}',
+                  file=sys.stderr)
+            return 2
     t0 = time.monotonic()
     try:
-        policy = resolve_policy(args.policy)
+        policy = resolve_policy(args.policy) if args.human == 'planar' else None
         rows = run_walk_table(args.duration, policy=policy, ecn=args.ecn, speeds=speeds,
                               slopes=slopes, speed_regulation=not args.no_speed_regulation,
                               progress=lambda line: print(line, flush=True), workers=workers,
-                              ray_address=args.ray_address)
+                              ray_address=args.ray_address, human=args.human, mcn=args.mcn)
     except ExoSimError as err:
         print(f'exo-sim walk-table: {err}', file=sys.stderr)
         return 2
@@ -94,6 +107,7 @@ def run_table(args) -> int:
     (out / 'table.json').write_text(json.dumps({
         'duration_s': args.duration, 'policy': policy.card.get('path') if policy else None,
         'ecn': args.ecn, 'speed_regulation': not args.no_speed_regulation,
+        **({'human_model': 'myoleg', 'mcn': args.mcn} if args.human == 'myoleg' else {}),
         'workers': workers, 'ray_address': args.ray_address, 'wall_time_s': round(wall_s, 1),
         'rows': rows}, indent=2) + '\n')
     md = walk_table_markdown(rows, args.duration)

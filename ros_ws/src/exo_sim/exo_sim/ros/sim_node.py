@@ -12,7 +12,9 @@ Publishes (100 Hz of simulated time, RELIABLE):
 
 Subscribes ``exo/torque_command`` (JointState, effort N*m by joint name; best-effort QoS, so
 reliable publishers match too); the command is applied through the simulator's actuation delay.
-All physics and bookkeeping are in :class:`exo_sim.core.walk.runner.SimRunner`.
+All physics and bookkeeping are in :class:`exo_sim.core.walk.runner.SimRunner`, or with
+parameter ``human`` 'myoleg' in :class:`exo_sim.core.mcn.myoleg_walk.MyoLegRunner` (same
+topics).
 """
 
 from __future__ import annotations
@@ -39,14 +41,26 @@ def _stamp(msg, t_ns: int) -> None:
     set_stamp_ns(msg.header.stamp, t_ns)
 
 
+def _myoleg_runner(config):
+    """Return the MyoLeg human's runner (reference-tracking controller, MCN of ``config.mcn``)."""
+    from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
+    from exo_sim.core.mcn.myoleg_walk import MyoLegRunner
+    mcn = load_myoleg_mcn(config.mcn or default_myoleg_mcn_dir())
+    return MyoLegRunner(config.walk, mcn)
+
+
 class SimNode(Node):
     """ROS shell of :class:`SimRunner`. Raises ExoSimError / ValueError on bad settings."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('sim_node', **node_kwargs)
         self.config = sim_node_config(declare_spec(self, SIM_NODE_SPEC, parameter_error))
-        policy = resolve_policy(self.config.policy)
-        self.runner = SimRunner(self.config.walk, policy)
+        policy = None
+        if self.config.human == 'myoleg':
+            self.runner = _myoleg_runner(self.config)
+        else:
+            policy = resolve_policy(self.config.policy)
+            self.runner = SimRunner(self.config.walk, policy)
         self.commands = ExoCommandInput(self.config.command_watchdog_s)
         self._start_ns = self.get_clock().now().nanoseconds
         self._sim_elapsed_s = 0.0  # sim time over resets (stamps keep increasing)
@@ -65,7 +79,10 @@ class SimNode(Node):
             f'speed {self.config.walk.speed_mps} m/s, slope {self.config.walk.slope_deg} deg, '
             f'body {self.config.walk.mass_kg} kg / {self.config.walk.height_m} m, delay '
             f'{self.config.walk.actuation_delay_s} s, rtf {self.config.real_time_factor}, '
-            f"policy {policy.card.get('path') if policy else 'none (reference PD only)'}")
+            + (f'human myoleg ({self.runner.muscle_count} muscles, reference-tracking '
+               f"controller, MCN {self.runner.sim.mcn.card.get('path')})"
+               if self.config.human == 'myoleg' else
+               f"policy {policy.card.get('path') if policy else 'none (reference PD only)'}"))
 
     def _sim_now_s(self) -> float:
         return self._sim_elapsed_s + self.runner.time_s

@@ -30,6 +30,8 @@ from exo_sim.core.walk.runner import WalkConfig
 
 #: Seeds the environment accepts (it adds the reset count to the seed).
 MAX_SEED = 2 ** 31 - 1
+#: Human models sim_node can simulate (as ``exo-sim walk --human``).
+HUMAN_MODELS = ('planar', 'myoleg')
 #: Longest actuation delay sim_node accepts, s (the paper's delays are tens of ms).
 MAX_ACTUATION_DELAY_S = 1.0
 
@@ -67,6 +69,11 @@ SIM_NODE_SPEC = NodeSpec('sim_node', 'exo_sim', (
     ParamSpec('speed_regulation', True, "Outer PI speed loop: the policy's speed input is "
                                         'adjusted so that the mean speed follows speed_mps '
                                         '(false = unchanged).'),
+    ParamSpec('human', 'planar', "Human model: 'planar' (torque-driven, the trained policy) or "
+                                 "'myoleg' (myo-sim 80-muscle legs: reference-tracking "
+                                 'controller and MCN, falls within about 1 s; policy unused).',
+              choices=HUMAN_MODELS),
+    ParamSpec('mcn', '', "MyoLeg MCN folder for human 'myoleg' ('' = models/mcn_myoleg)."),
 ))
 
 
@@ -84,6 +91,8 @@ class SimNodeConfig:
     :param policy: human policy folder ('' = models/human_policy, 'none' = reference PD only).
     :param reset_on_fall: start again at the reference pose when the human falls.
     :param command_watchdog_s: age (sim time) after which a torque command is dropped.
+    :param human: human model, one of :data:`HUMAN_MODELS`.
+    :param mcn: MyoLeg MCN folder ('' = models/mcn_myoleg); used with human 'myoleg'.
     """
 
     walk: WalkConfig
@@ -92,9 +101,11 @@ class SimNodeConfig:
     policy: str = SIM_NODE_SPEC['policy'].default
     reset_on_fall: bool = SIM_NODE_SPEC['reset_on_fall'].default
     command_watchdog_s: float = SIM_NODE_SPEC['command_watchdog_s'].default
+    human: str = SIM_NODE_SPEC['human'].default
+    mcn: str = SIM_NODE_SPEC['mcn'].default
 
     def __post_init__(self) -> None:
-        for name in ('real_time_factor', 'command_watchdog_s'):
+        for name in ('real_time_factor', 'command_watchdog_s', 'human'):
             SIM_NODE_SPEC[name].validate(getattr(self, name), parameter_error)
 
     @property
@@ -172,4 +183,5 @@ def sim_node_config(p: dict) -> SimNodeConfig:
     return SimNodeConfig(walk=walk, real_time_factor=rtf,
                          publish_clock=(rtf != 1.0) if clock == 'auto' else clock == 'true',
                          policy=p['policy'], reset_on_fall=p['reset_on_fall'],
-                         command_watchdog_s=p['command_watchdog_s'])
+                         command_watchdog_s=p['command_watchdog_s'], human=p['human'],
+                         mcn=p['mcn'])

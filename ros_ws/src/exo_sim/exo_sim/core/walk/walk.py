@@ -145,7 +145,9 @@ class TableWalk:
     """One walk of the walk table.
 
     Body name, height m, mass kg, speed m/s, slope deg, simulated duration s, human policy
-    (None = reference PD only), ECN model name or folder (None = exo off).
+    (None = reference PD only), ECN model name or folder (None = exo off), human model
+    ('planar' or 'myoleg': the MyoLeg human with its reference-tracking controller and the
+    MCN folder ``mcn``, None = models/mcn_myoleg; ``policy`` is not used there).
     """
 
     body: str
@@ -157,15 +159,18 @@ class TableWalk:
     policy: WalkPolicy | None
     ecn: str | None = None
     speed_regulation: bool = True
+    human: str = 'planar'
+    mcn: str | None = None
 
 
 def table_walks(duration_s: float, *, policy: WalkPolicy | None, ecn: str | None = None,
                 speeds=TABLE_SPEEDS_MPS, slopes=TABLE_SLOPES_DEG, bodies=None,
-                speed_regulation: bool = True) -> list[TableWalk]:
+                speed_regulation: bool = True, human: str = 'planar',
+                mcn: str | None = None) -> list[TableWalk]:
     """Return the walks of the table in row order: bodies, then speeds, then slopes."""
     return [TableWalk(body=body, height_m=height, mass_kg=mass, speed_mps=speed,
                       slope_deg=slope, duration_s=duration_s, policy=policy, ecn=ecn,
-                      speed_regulation=speed_regulation)
+                      speed_regulation=speed_regulation, human=human, mcn=mcn)
             for body, (height, mass) in (bodies or TABLE_BODIES).items()
             for speed in speeds for slope in slopes]
 
@@ -175,8 +180,17 @@ def walk_table_row(walk: TableWalk) -> dict:
     cfg = WalkConfig(speed_mps=walk.speed_mps, slope_deg=walk.slope_deg,
                      height_m=walk.height_m, mass_kg=walk.mass_kg,
                      speed_regulation=walk.speed_regulation)
-    s = run_walk(cfg, walk.duration_s, policy=walk.policy, ecn=walk.ecn).summary
-    return {'body': walk.body, 'height_m': walk.height_m, 'mass_kg': walk.mass_kg,
+    extra = {}
+    if walk.human == 'myoleg':
+        from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
+        from exo_sim.core.mcn.myoleg_walk import HUMAN_MODEL, run_myoleg_walk
+        mcn = load_myoleg_mcn(walk.mcn or default_myoleg_mcn_dir())
+        s = run_myoleg_walk(cfg, walk.duration_s, mcn=mcn, ecn=walk.ecn).summary
+        extra = {'human_model': HUMAN_MODEL,
+                 'effort_activation_sq_mean': s['effort']['activation_sq_mean']}
+    else:
+        s = run_walk(cfg, walk.duration_s, policy=walk.policy, ecn=walk.ecn).summary
+    return {**extra, 'body': walk.body, 'height_m': walk.height_m, 'mass_kg': walk.mass_kg,
             'speed_mps': walk.speed_mps, 'slope_deg': walk.slope_deg, 'fell': s['fell'],
             'time_walked_s': s['time_walked_s'],
             'mean_speed_mps': s['mean_speed_mps'],
@@ -194,7 +208,8 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
                    speeds=TABLE_SPEEDS_MPS, slopes=TABLE_SLOPES_DEG, bodies=None,
                    speed_regulation: bool = True,
                    progress: Callable[[str], None] | None = None, workers: int = 1,
-                   ray_address: str | None = None) -> list[dict]:
+                   ray_address: str | None = None, human: str = 'planar',
+                   mcn: str | None = None) -> list[dict]:
     """Walk every (body, speed, slope) of the 45-walk target table; one row dict per walk.
 
     ``speed_regulation``: see :class:`~exo_sim.core.walk.runner.WalkConfig`. The walks run in
@@ -202,7 +217,9 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
     (:func:`exo_sim.core.scale.parallel.map_jobs`); the rows come back in table order and are the
     same whatever runs them, except ``real_time_factor`` (wall time). ``progress`` gets one
     line per walk as it finishes. An ECN folder given by a relative path is resolved here, so
-    that workers elsewhere find it.
+    that workers elsewhere find it. ``human`` 'myoleg' walks the MyoLeg human
+    (:func:`~exo_sim.core.mcn.myoleg_walk.run_myoleg_walk`, MCN folder ``mcn``); its rows
+    add ``human_model`` and ``effort_activation_sq_mean``.
 
     Row keys: body, height_m, mass_kg, speed_mps, slope_deg, fell, time_walked_s,
     mean_speed_mps, speed_error_fraction, real_time_factor, hip_r / knee_r moment and angle
@@ -212,7 +229,8 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
     if ecn is not None and Path(ecn).is_dir():
         ecn = str(Path(ecn).resolve())
     walks = table_walks(duration_s, policy=policy, ecn=ecn, speeds=speeds, slopes=slopes,
-                        bodies=bodies, speed_regulation=speed_regulation)
+                        bodies=bodies, speed_regulation=speed_regulation, human=human,
+                        mcn=str(Path(mcn).resolve()) if mcn else None)
 
     def report(_index: int, row: dict) -> None:
         if progress is not None:
