@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from exo_sim.cli_options import add_scale_out_options, resolve_workers
+from exo_sim.cli_options import add_rollout_option, add_scale_out_options, resolve_workers
 
 
 def _add_train(sub) -> None:
@@ -56,7 +56,9 @@ def _add_train(sub) -> None:
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     add_scale_out_options(p, 'processes (or Ray actors) stepping the environments, at most '
-                          '--n-envs of them; the weights do not depend on it')
+                          '--n-envs of them; with --rollout lockstep the weights do not '
+                          'depend on it')
+    add_rollout_option(p)
     p.set_defaults(func=_run_train)
 
 
@@ -87,6 +89,7 @@ def _run_train(args) -> int:
               'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
                                   if args.late_slopes else None),
               'corner_envs': args.corner_envs, 'ray_address': args.ray_address,
+              'rollout': args.rollout,
               'human': args.human}
     if args.human == 'myoleg':
         # the residual starts near the controller alone: action noise std 0.22 (x 0.5 N*m/kg)

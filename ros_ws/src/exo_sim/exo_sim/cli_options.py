@@ -15,6 +15,15 @@ def add_scale_out_options(p, workers_help: str) -> None:
                    "this machine joined) or 'local' (a Ray instance in this process)")
 
 
+def add_rollout_option(p) -> None:
+    """Register ``--rollout lockstep|worker`` (how PPO rollouts are collected, docs/scaling.md)."""
+    p.add_argument('--rollout', choices=('lockstep', 'worker'), default='lockstep',
+                   help='lockstep: the learner steps the workers\' environments every step '
+                   '(weights independent of --workers; default); worker: each worker collects '
+                   'its whole rollout with a copy of the policy (faster with several workers; '
+                   'weights depend on --workers)')
+
+
 def resolve_workers(args, command: str) -> int | None:
     """``--workers``, or its default (cores; the cluster's CPUs with --ray-address).
 

@@ -28,6 +28,12 @@ class EnvGroup:
 
     def __init__(self, env_fns: Sequence[Callable[[], Any]]) -> None:
         self.envs = [fn() for fn in env_fns]
+        #: the newest observation of every environment (after the last reset or step), and
+        #: whether it starts an episode: where a rollout segment continues
+        self.last_obs: list | None = None
+        self.episode_starts: list[bool] = [True] * len(self.envs)
+        #: worker-side state of :func:`exo_sim.core.scale.rollout.collect_segment`
+        self.rollout_state: Any = None
 
     def spaces(self) -> tuple[Any, Any]:
         """(observation space, action space) of the first environment."""
@@ -50,6 +56,8 @@ class EnvGroup:
                 info['terminal_observation'] = obs
                 obs, reset_info = env.reset()
             out.append((obs, reward, done, info, reset_info))
+        self.last_obs = [o[0] for o in out]
+        self.episode_starts = [o[2] for o in out]
         return out
 
     def reset(self, seeds: Sequence[int | None], options: Sequence[dict]) -> list[tuple]:
@@ -58,7 +66,14 @@ class EnvGroup:
         for env, seed, opts in zip(self.envs, seeds, options):
             maybe_options = {'options': opts} if opts else {}
             out.append(env.reset(seed=seed, **maybe_options))
+        self.last_obs = [obs for obs, _ in out]
+        self.episode_starts = [True] * len(self.envs)
         return out
+
+    def collect_rollout(self, request: dict) -> dict:
+        """Collect a whole rollout segment with a copy of the policy (scale/rollout.py)."""
+        from exo_sim.core.scale.rollout import collect_segment
+        return collect_segment(self, request)
 
     def call(self, local: Sequence[int], name: str, args: tuple, kwargs: dict) -> list:
         """Call method ``name`` of the environments at the group-local indices ``local``."""

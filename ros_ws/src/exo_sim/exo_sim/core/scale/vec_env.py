@@ -52,6 +52,8 @@ class GroupedVecEnv(VecEnv):
         self.where = [(k, i - g.start) for k, g in enumerate(self.groups) for i in g]
         self.closed = False
         self.waiting = False
+        #: whether each worker holds a policy copy (rollout-level collection, rollout.py)
+        self.rollout_ready = [False] * len(self.workers)
         super().__init__(len(env_fns), obs_space, action_space)
 
     def _by_group(self, indices) -> dict[int, list[int]]:
@@ -136,12 +138,15 @@ class GroupedVecEnv(VecEnv):
 
 
 def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int = 1,
-                 ray_address: str | None = None):
-    """Build the VecEnv for PPO: DummyVecEnv (1 worker, no Ray), else a GroupedVecEnv.
+                 ray_address: str | None = None, grouped: bool = False):
+    """Build the VecEnv for PPO: DummyVecEnv (1 worker, no Ray, not ``grouped``), else a
+    GroupedVecEnv.
 
     :param workers: worker processes (or Ray actors), capped at ``len(env_fns)``.
     :param ray_address: run the groups as Ray actors on this cluster (``local`` = a Ray
         instance started in this process); see :mod:`exo_sim.core.scale.ray_backend`.
+    :param grouped: a GroupedVecEnv even for one worker (rollout-level collection,
+        :mod:`exo_sim.core.scale.rollout`, needs worker processes).
     :raises ConfigError: bad workers or address. :raises WorkerError, WorkerLostError:
     """
     workers = min(check_workers(workers), len(env_fns))
@@ -150,7 +155,7 @@ def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int = 1,
         groups, start_worker = ray_backend.actor_groups(len(env_fns), workers=workers,
                                                         address=ray_address)
         return GroupedVecEnv(env_fns, groups, start_worker=start_worker)
-    if workers == 1:
+    if workers == 1 and not grouped:
         from stable_baselines3.common.vec_env import DummyVecEnv
         return DummyVecEnv(list(env_fns))
     return GroupedVecEnv(env_fns, workers)

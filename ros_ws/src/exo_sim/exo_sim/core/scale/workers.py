@@ -87,3 +87,19 @@ def forkserver_context() -> mp.context.BaseContext:
     ctx = mp.get_context('forkserver')
     ctx.set_forkserver_preload(PRELOAD_MODULES)
     return ctx
+
+
+#: How PPO rollouts are collected (``train-hcn --rollout``): 'lockstep' (the learner steps the
+#: workers' environments every step) or 'worker' (each worker collects its whole rollout
+#: segment with a copy of the policy, exo_sim.core.scale.rollout).
+ROLLOUT_MODES = ('lockstep', 'worker')
+
+
+def check_rollout_mode(mode: str) -> str:
+    """Return ``mode`` if it is one of :data:`ROLLOUT_MODES`.
+
+    :raises ConfigError: any other value.
+    """
+    if mode not in ROLLOUT_MODES:
+        raise ConfigError(f'rollout must be one of {", ".join(ROLLOUT_MODES)}, got {mode!r}')
+    return mode

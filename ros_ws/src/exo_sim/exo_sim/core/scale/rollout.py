@@ -1,0 +1,250 @@
+"""Rollout-level PPO collection: each worker collects its environments' whole rollout segment.
+
+The lockstep path (:class:`~exo_sim.core.scale.vec_env.GroupedVecEnv` under stock PPO) sends one
+message per worker per environment step and runs policy inference and VecNormalize in the
+learner between steps. Here, once per rollout, the learner sends every worker the current
+policy weights and the observation-normalization statistics; the worker runs ``n_steps`` steps
+of its environments on its own (:func:`collect_segment`: a copy of the policy, actions sampled
+from the worker's own torch generator) and sends back the segment: the normalized observations
+the policy saw, actions, values, log-probabilities, raw rewards and observations, episode
+starts, dones, infos, and the values of truncated episodes' terminal observations.
+:class:`RolloutPPO` (a stable-baselines3 PPO whose ``collect_rollouts`` is replaced; the update
+is stock) merges the segments into the RolloutBuffer.
+
+What differs from the lockstep path (docs/scaling.md):
+
+- Observations are normalized with the statistics frozen at the start of the rollout; the
+  learner updates the running statistics after the rollout with the raw observations, step by
+  step in step order, so they end where lockstep would have left them for the same data.
+- Reward normalization is the lockstep one exactly: the learner replays VecNormalize's
+  running-return update on the raw rewards step by step after the rollout.
+- Truncated episodes bootstrap with the value of their terminal observation computed in the
+  worker (frozen statistics) instead of with the learner's running statistics.
+- The action noise comes from one torch generator per worker (seeded from the PPO seed, the
+  worker's first environment index and the step count when the worker got its policy), not
+  from the learner's: results depend on the worker count. The same seed and the same worker
+  count give the same weights bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from gymnasium import spaces
+import numpy as np
+from stable_baselines3 import PPO
+import torch as th
+
+from exo_sim.core.errors import ConfigError
+
+
+def _zero_schedule(_progress: float) -> float:
+    """Learning-rate schedule of a worker's policy copy, which is never trained."""
+    return 0.0
+
+
+def _normalizer(stats: dict | None):
+    """VecNormalize's observation normalization with frozen statistics (identity if None)."""
+    if stats is None:
+        return lambda obs: obs
+    mean, var = stats['mean'], stats['var']
+    scale = np.sqrt(var + stats['epsilon'])
+    clip = stats['clip_obs']
+    return lambda obs: np.clip((obs - mean) / scale, -clip, clip)
+
+
+def collect_segment(group, request: dict) -> dict:
+    """Run ``request['n_steps']`` steps of every environment of ``group`` (worker side).
+
+    :param group: the worker's :class:`~exo_sim.core.scale.env_group.EnvGroup`, reset at least
+        once (the segment continues from its newest observations).
+    :param request: ``weights`` (policy state dict, name -> numpy array), ``obs_stats`` (None,
+        or ``mean``, ``var``, ``epsilon``, ``clip_obs``), ``n_steps``, and in the first
+        request a worker gets, ``spec`` (``policy_class``, ``observation_space``,
+        ``action_space``, ``policy_kwargs``, ``seed``).
+    :returns: arrays with leading shape (n_steps, environments of the group): ``obs``
+        (normalized, what the policy saw), ``actions`` (unclipped), ``values``, ``log_probs``,
+        ``rewards`` (raw), ``episode_starts``, ``dones``, ``next_obs`` (raw), ``terminal_values``
+        (the value of a truncated episode's last observation, else 0); ``infos`` (n_steps lists
+        of dicts); ``last_values`` (of the final observations).
+    :raises RuntimeError: no policy yet, or the environments were never reset.
+    """
+    from stable_baselines3.common.utils import obs_as_tensor
+
+    spec = request.get('spec')
+    if spec is not None:
+        th.set_num_threads(1)
+        policy = spec['policy_class'](spec['observation_space'], spec['action_space'],
+                                      _zero_schedule, **spec['policy_kwargs'])
+        policy.set_training_mode(False)
+        generator_seed = int(spec['seed'])
+        group.rollout_state = {'policy': policy, 'seed': generator_seed}
+        th.manual_seed(generator_seed)
+    if group.rollout_state is None:
+        raise RuntimeError('collect_rollout: the first request to a worker must carry the '
+                           'policy spec, got none')
+    if group.last_obs is None:
+        raise RuntimeError('collect_rollout: the environments were never reset')
+    policy = group.rollout_state['policy']
+    policy.load_state_dict({k: th.as_tensor(v) for k, v in request['weights'].items()})
+    space = policy.action_space
+    obs_space = policy.observation_space
+    normalize = _normalizer(request['obs_stats'])
+    n_steps, n_envs = int(request['n_steps']), len(group.envs)
+    obs_shape, act_shape = obs_space.shape, space.shape
+
+    out = {'obs': np.zeros((n_steps, n_envs, *obs_shape), np.float32),
+           'actions': np.zeros((n_steps, n_envs, *act_shape), np.float32),
+           'values': np.zeros((n_steps, n_envs), np.float32),
+           'log_probs': np.zeros((n_steps, n_envs), np.float32),
+           'rewards': np.zeros((n_steps, n_envs), np.float32),
+           'episode_starts': np.zeros((n_steps, n_envs), bool),
+           'dones': np.zeros((n_steps, n_envs), bool),
+           'next_obs': np.zeros((n_steps, n_envs, *obs_shape), obs_space.dtype),
+           'terminal_values': np.zeros((n_steps, n_envs), np.float64),
+           'infos': []}
+    raw = np.stack(group.last_obs).astype(obs_space.dtype, copy=False)
+    starts = np.array(group.episode_starts, dtype=bool)
+    for t in range(n_steps):
+        seen = normalize(raw)
+        with th.no_grad():
+            actions, values, log_probs = policy(obs_as_tensor(seen, policy.device))
+        actions = actions.cpu().numpy()
+        clipped = np.clip(actions, space.low, space.high)
+        steps = group.step(list(clipped))
+        next_raw = np.stack([s[0] for s in steps]).astype(obs_space.dtype, copy=False)
+        infos = []
+        for i, (_, reward, done, info, _) in enumerate(steps):
+            out['rewards'][t, i] = reward
+            out['dones'][t, i] = done
+            if (done and info.get('terminal_observation') is not None
+                    and info.get('TimeLimit.truncated', False)):
+                terminal = policy.obs_to_tensor(normalize(info['terminal_observation']))[0]
+                with th.no_grad():
+                    out['terminal_values'][t, i] = float(policy.predict_values(terminal)[0])
+            infos.append(info)
+        out['obs'][t] = seen
+        out['actions'][t] = actions
+        out['values'][t] = values.cpu().numpy().reshape(-1)
+        out['log_probs'][t] = log_probs.cpu().numpy().reshape(-1)
+        out['episode_starts'][t] = starts
+        out['next_obs'][t] = next_raw
+        out['infos'].append(infos)
+        raw, starts = next_raw, out['dones'][t].copy()
+    with th.no_grad():
+        last = policy.predict_values(obs_as_tensor(normalize(raw), policy.device))
+    out['last_values'] = last.cpu().numpy().reshape(-1).astype(np.float32)
+    return out
+
+
+def _merge(segments: list[dict]) -> dict:
+    """Concatenate the groups' segments along the environment axis (groups in order)."""
+    merged = {k: np.concatenate([s[k] for s in segments], axis=1)
+              for k in segments[0] if k not in ('infos', 'last_values')}
+    merged['last_values'] = np.concatenate([s['last_values'] for s in segments])
+    n_steps = len(segments[0]['infos'])
+    merged['infos'] = [[info for s in segments for info in s['infos'][t]]
+                       for t in range(n_steps)]
+    return merged
+
+
+def _grouped_env(env) -> tuple[Any, Any]:
+    """(VecNormalize or None, GroupedVecEnv) of ``env``.
+
+    :raises ConfigError: ``env`` is neither a GroupedVecEnv nor a VecNormalize over one.
+    """
+    from stable_baselines3.common.vec_env import VecNormalize
+    from exo_sim.core.scale.vec_env import GroupedVecEnv
+    if isinstance(env, GroupedVecEnv):
+        return None, env
+    if isinstance(env, VecNormalize) and isinstance(env.venv, GroupedVecEnv):
+        return env, env.venv
+    raise ConfigError('rollout-level collection needs a GroupedVecEnv, optionally in a '
+                      f'VecNormalize; got {type(env).__name__}')
+
+
+class RolloutPPO(PPO):
+    """PPO whose rollouts are collected by the workers (module doc); the update is stock.
+
+    The training env must be a GroupedVecEnv, optionally wrapped in one VecNormalize.
+    """
+
+    def _rollout_request(self, venv, vecnorm) -> dict:
+        weights = {k: v.detach().cpu().numpy() for k, v in self.policy.state_dict().items()}
+        stats = None
+        if vecnorm is not None and vecnorm.norm_obs:
+            stats = {'mean': vecnorm.obs_rms.mean.copy(), 'var': vecnorm.obs_rms.var.copy(),
+                     'epsilon': vecnorm.epsilon, 'clip_obs': vecnorm.clip_obs}
+        return {'weights': weights, 'obs_stats': stats, 'n_steps': self.n_steps}
+
+    def _spec(self, group_start: int) -> dict:
+        seed = int(np.random.SeedSequence(
+            [self.seed or 0, group_start, int(self.num_timesteps)]).generate_state(1)[0])
+        return {'policy_class': type(self.policy), 'observation_space':
+                self.observation_space, 'action_space': self.action_space,
+                'policy_kwargs': self.policy_kwargs, 'seed': seed}
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        """Collect ``n_rollout_steps`` per environment in the workers (module doc)."""
+        vecnorm, venv = _grouped_env(env)
+        if not isinstance(self.action_space, spaces.Box) or self.policy.squash_output:
+            raise ConfigError('rollout-level collection supports Box actions without '
+                              f'squashing; got {self.action_space}')
+        if self.use_sde:
+            raise ConfigError('rollout-level collection does not support gSDE')
+        self.policy.set_training_mode(False)
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+
+        request = self._rollout_request(venv, vecnorm)
+        request['n_steps'] = n_rollout_steps
+        calls = {}
+        for k, group in enumerate(venv.groups):
+            req = dict(request)
+            if not venv.rollout_ready[k]:
+                req['spec'] = self._spec(group.start)
+            calls[k] = ('collect_rollout', req)
+        results = venv._gather(calls)
+        for k in calls:
+            venv.rollout_ready[k] = True
+        seg = _merge([results[k] for k in range(len(venv.groups))])
+
+        new_obs = dones = None
+        for t in range(n_rollout_steps):
+            raw_obs, raw_rewards = seg['next_obs'][t], seg['rewards'][t]
+            dones, infos = seg['dones'][t], seg['infos'][t]
+            if vecnorm is not None:
+                # VecNormalize.step_wait, replayed on the worker's raw step
+                vecnorm.old_obs, vecnorm.old_reward = raw_obs, raw_rewards
+                if vecnorm.training and vecnorm.norm_obs:
+                    vecnorm.obs_rms.update(raw_obs)
+                new_obs = vecnorm.normalize_obs(raw_obs)
+                if vecnorm.training:
+                    vecnorm._update_reward(raw_rewards)
+                rewards = vecnorm.normalize_reward(raw_rewards)
+                for idx, done in enumerate(dones):
+                    if done and 'terminal_observation' in infos[idx]:
+                        infos[idx]['terminal_observation'] = vecnorm.normalize_obs(
+                            infos[idx]['terminal_observation'])
+                vecnorm.returns[dones] = 0
+            else:
+                new_obs, rewards = raw_obs, raw_rewards.copy()
+            self.num_timesteps += env.num_envs
+            callback.update_locals({'new_obs': new_obs, 'rewards': rewards,
+                                    'dones': dones, 'infos': infos,
+                                    'actions': seg['actions'][t], 'n_steps': t})
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            # truncated episodes bootstrap with their terminal value (0 elsewhere)
+            rewards = rewards + self.gamma * seg['terminal_values'][t]
+            rollout_buffer.add(seg['obs'][t], seg['actions'][t], rewards,
+                               seg['episode_starts'][t], th.as_tensor(seg['values'][t]),
+                               th.as_tensor(seg['log_probs'][t]))
+        self._last_obs = new_obs
+        self._last_episode_starts = dones
+        values = th.as_tensor(seg['last_values'])
+        rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        callback.update_locals({'new_obs': new_obs, 'dones': dones, 'values': values})
+        callback.on_rollout_end()
+        return True

@@ -1,0 +1,118 @@
+"""Rollout-level PPO collection: worker segments, their merge, reproducibility per worker count."""
+
+from __future__ import annotations
+
+from functools import partial
+import json
+
+import numpy as np
+import pytest
+
+from exo_sim.core.errors import ConfigError
+from exo_sim.core.hcn.env import ExoWalkEnv, TaskRanges
+from exo_sim.core.scale.env_group import EnvGroup
+from exo_sim.core.scale.workers import check_rollout_mode
+
+# episodes of 15 steps (0.15 s) and falls: truncations and resets inside a short segment
+_ENV = partial(ExoWalkEnv, TaskRanges(speed_mps=(0.8, 1.8), slopes_deg=(-5.0, 0.0, 5.0)),
+               max_episode_steps=15)
+_NET = {'net_arch': {'pi': [32, 32], 'vf': [32, 32]}, 'log_std_init': -1.0}
+
+
+def _policy(obs_space, action_space):
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    return ActorCriticPolicy(obs_space, action_space, lambda _: 0.0, **_NET)
+
+
+def test_bad_rollout_modes_are_named():
+    assert check_rollout_mode('worker') == 'worker'
+    with pytest.raises(ConfigError, match="rollout must be one of lockstep, worker, got 'x'"):
+        check_rollout_mode('x')
+    from exo_sim.core.hcn.train import TrainConfig
+    with pytest.raises(ConfigError, match='rollout must be one of'):
+        TrainConfig(out_dir='unused', rollout='async')
+
+
+def test_a_segment_is_what_stepping_its_actions_gives():
+    """Observations, rewards, dones, values and log-probs of a worker segment are consistent."""
+    import torch as th
+    from stable_baselines3.common.vec_env import DummyVecEnv
+    from exo_sim.core.scale.rollout import collect_segment
+    group = EnvGroup([_ENV, _ENV])
+    group.reset([11, 12], [{}, {}])
+    obs_space, action_space = group.spaces()
+    policy = _policy(obs_space, action_space)
+    rng = np.random.default_rng(0)
+    stats = {'mean': rng.normal(size=obs_space.shape), 'var': rng.uniform(0.5, 2.0,
+                                                                          obs_space.shape),
+             'epsilon': 1e-8, 'clip_obs': 10.0}
+    n_steps = 40
+    seg = collect_segment(group, {
+        'weights': {k: v.numpy() for k, v in policy.state_dict().items()},
+        'obs_stats': stats, 'n_steps': n_steps,
+        'spec': {'policy_class': type(policy), 'observation_space': obs_space,
+                 'action_space': action_space, 'policy_kwargs': _NET, 'seed': 5}})
+    assert seg['obs'].shape == (n_steps, 2, *obs_space.shape)
+    assert seg['dones'].any(), 'the 15-step episodes must end inside the segment'
+
+    def norm(o):
+        return np.clip((o - stats['mean']) / np.sqrt(stats['var'] + 1e-8), -10.0, 10.0)
+
+    reference = DummyVecEnv([_ENV, _ENV])
+    reference.seed(11)  # environments 11 and 12, as the group's reset
+    np.testing.assert_allclose(seg['obs'][0], norm(reference.reset()).astype(np.float32))
+    truncated = 0
+    for t in range(n_steps):
+        obs, rewards, dones, infos = reference.step(np.clip(seg['actions'][t], action_space.low,
+                                                            action_space.high))
+        np.testing.assert_allclose(seg['next_obs'][t], obs, rtol=0, atol=0)
+        np.testing.assert_array_equal(seg['rewards'][t], rewards)
+        np.testing.assert_array_equal(seg['dones'][t], dones)
+        if t + 1 < n_steps:
+            np.testing.assert_allclose(seg['obs'][t + 1], norm(obs).astype(np.float32))
+            np.testing.assert_array_equal(seg['episode_starts'][t + 1], dones)
+        for i, info in enumerate(infos):
+            if dones[i] and info.get('TimeLimit.truncated'):
+                truncated += 1
+                with th.no_grad():
+                    value = policy.predict_values(
+                        policy.obs_to_tensor(norm(info['terminal_observation']))[0])[0]
+                assert seg['terminal_values'][t, i] == pytest.approx(float(value), abs=1e-6)
+            else:
+                assert seg['terminal_values'][t, i] == 0.0
+    assert seg['episode_starts'][0].all()
+    assert truncated > 0
+    # the values and log-probabilities are the policy's for the observations it saw
+    with th.no_grad():
+        values, log_probs, _ = policy.evaluate_actions(
+            th.as_tensor(seg['obs'].reshape(-1, *obs_space.shape)),
+            th.as_tensor(seg['actions'].reshape(-1, *action_space.shape)))
+    np.testing.assert_allclose(values.numpy().reshape(-1), seg['values'].reshape(-1),
+                               atol=1e-5)
+    np.testing.assert_allclose(log_probs.numpy(), seg['log_probs'].reshape(-1), atol=1e-4)
+    group.close()
+
+
+def test_rollout_ppo_needs_grouped_environments():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+    from exo_sim.core.scale.rollout import RolloutPPO
+    model = RolloutPPO('MlpPolicy', DummyVecEnv([_ENV]), n_steps=16, batch_size=16,
+                       device='cpu')
+    with pytest.raises(ConfigError, match='needs a GroupedVecEnv.*got DummyVecEnv'):
+        model.learn(16)
+
+
+def test_rollout_training_is_reproducible_for_a_worker_count(tmp_path):
+    from exo_sim.core.hcn.train import train, TrainConfig
+    size = dict(total_steps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=1,
+                checkpoint_s=1e9, rollout='worker')
+    weights = []
+    for name, workers in (('a', 2), ('b', 2)):
+        train(TrainConfig(out_dir=str(tmp_path / name), seed=3, workers=workers, **size),
+              progress=False)
+        weights.append((tmp_path / name / 'policy_latest' / 'policy.safetensors').read_bytes())
+    assert weights[0] == weights[1]  # same seed, same worker count
+    card = json.loads((tmp_path / 'a' / 'policy_latest' / 'policy_card.json').read_text())
+    assert card['training']['config']['rollout'] == 'worker'
+    rows = (tmp_path / 'a' / 'progress.csv').read_text().splitlines()
+    assert [r.split(',')[0] for r in rows[1:]] == ['128', '256']
