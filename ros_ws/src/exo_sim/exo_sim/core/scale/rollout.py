@@ -44,7 +44,7 @@ def _zero_schedule(_progress: float) -> float:
 
 
 def _normalizer(stats: dict | None):
-    """VecNormalize's observation normalization with frozen statistics (identity if None)."""
+    """Return VecNormalize's observation normalization with frozen statistics (None: identity)."""
     if stats is None:
         return lambda obs: obs
     mean, var = stats['mean'], stats['var']

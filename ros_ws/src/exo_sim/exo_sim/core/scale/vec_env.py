@@ -139,8 +139,7 @@ class GroupedVecEnv(VecEnv):
 
 def make_vec_env(env_fns: Sequence[Callable[[], Any]], *, workers: int = 1,
                  ray_address: str | None = None, grouped: bool = False):
-    """Build the VecEnv for PPO: DummyVecEnv (1 worker, no Ray, not ``grouped``), else a
-    GroupedVecEnv.
+    """Build the VecEnv for PPO: DummyVecEnv (1 worker, no Ray, not grouped), else grouped.
 
     :param workers: worker processes (or Ray actors), capped at ``len(env_fns)``.
     :param ray_address: run the groups as Ray actors on this cluster (``local`` = a Ray
