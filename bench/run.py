@@ -353,7 +353,7 @@ def _study_note(off: dict) -> str:
     if cpu:
         text += f'; CPU (user + system) {median(cpu):.2f} s median'
     if off.get('read_all_bags_s') is not None:
-        text += f"; reading the 81 bags {off['read_all_bags_s']} s in-process"
+        text += f"; reading the {off.get('trials')} bags {off['read_all_bags_s']} s in-process"
     return text
 
 
