@@ -1,9 +1,11 @@
 """A bare relay: subscribe ``joint_states``, republish each message on ``exo/torque_command``.
 
-The latency baseline of :mod:`bench.node_latency`: the same QoS, executor and process start as
-ecn_node (best-effort subscription of depth 50, reliable publisher of depth 100,
-``rclpy.spin``), so the difference in round trip is the controller's own cost. Run it with
-``python -m bench.relay_node [--ros-args ...]`` from the repository root.
+The latency baseline of :mod:`bench.node_latency`: best-effort subscription of depth 50, reliable
+publisher of depth 100, ``rclpy.spin`` on the single-threaded executor (the plain way a ROS 2
+Python node runs; ecn_node runs on the EventsExecutor of :mod:`exo_controller.ros.node_main`),
+so the ratio of round trips says whether the controller, its own cost included, answers as fast
+as a bare Python relay. Run it with ``python -m bench.relay_node [--ros-args ...]`` from the
+repository root.
 """
 
 from __future__ import annotations
