@@ -10,7 +10,7 @@ expected and what was found.
 from __future__ import annotations
 
 import difflib
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable
 
 #: Builds the package's error from (parameter name, value found, requirement in words).
 ErrorFactory = Callable[[str, object, str], Exception]
@@ -50,13 +50,6 @@ def coerce_parameter(name: str, value: object, default: object, error: ErrorFact
             return list(value)
         raise error(name, value, _needs('a list of strings, e.g. [a, b]', value))
     raise TypeError(f'parameter {name!r}: unsupported default {default!r}')
-
-
-def coerce_parameters(values: Mapping[str, object], table: Mapping[str, tuple[object, str]],
-                      error: ErrorFactory) -> dict[str, object]:
-    """Coerce every entry of ``values`` (name -> raw value) by its ``table`` default."""
-    return {name: coerce_parameter(name, values[name], table[name][0], error)
-            for name in table}
 
 
 def unknown_parameter_warnings(node_name: str, given: Iterable[str],

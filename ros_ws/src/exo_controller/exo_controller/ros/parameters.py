@@ -7,15 +7,14 @@ is the one place its parameters are stated.
 from __future__ import annotations
 
 import array
-from typing import Iterable, Mapping
+from typing import Iterable
 
 from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
 from rclpy.node import Node
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from exo_controller.core.param_spec import NodeSpec, ParamSpec
-from exo_controller.core.parameters import (coerce_parameters, ErrorFactory,
-                                            unknown_parameter_warnings)
+from exo_controller.core.parameters import ErrorFactory, unknown_parameter_warnings
 
 #: Declared by rclpy itself (TimeSource) or by QoS overrides; never a typo.
 _BUILTIN_PREFIXES = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
@@ -71,21 +70,6 @@ def declare_spec(node: Node, spec: NodeSpec, error: ErrorFactory) -> dict[str, o
             raise
     values = spec.check({name: ros_value(node, name) for name in spec.names}, error)
     warn_undeclared(node, spec.names)
-    return values
-
-
-def declare_and_read(node: Node, table: Mapping[str, tuple[object, str]],
-                     error: ErrorFactory) -> dict[str, object]:
-    """Declare a name -> (default, description) table and return its values, type-checked.
-
-    For a node without a :class:`NodeSpec` yet; :func:`declare_spec` is the full version.
-    """
-    for name, (default, description) in table.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description,
-                                                                  dynamic_typing=True))
-    raw = {name: node.get_parameter(name).value for name in table}
-    values = coerce_parameters(raw, table, error)
-    warn_undeclared(node, table)
     return values
 
 

@@ -28,38 +28,20 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.joint_map import JointMapper
 from exo_controller.core.stamps import stamp_to_ns
 from exo_controller.ros.node_main import run_node
-from exo_controller.ros.parameters import declare_and_read
+from exo_controller.ros.parameters import declare_spec
 from exo_eval.core.alignment import StreamAligner
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial_metadata
 from exo_eval.core.errors import ExoEvalError
 from exo_eval.core.report import write_outputs
-from exo_eval.core.node_config import EvaluatorConfig, ParameterError
+from exo_eval.core.node_config import EVALUATOR_NODE_SPEC, EvaluatorConfig, ParameterError
 from exo_eval.core.stream_eval import evaluate_streams, METADATA_FIELDS
 from exo_eval.ros.qos import adapted_qos, STATUS_QOS
 
 COMMAND_TOPIC = 'exo/torque_command'
 REPLAY_STATUS_TOPIC = 'replay/status'
-
-#: name -> (default, description). One place for every parameter (README table source).
-PARAMETERS: dict[str, tuple[object, str]] = {
-    'out_dir': ('', 'Output folder for metrics.json, table1.md/.csv, report.md, figures/ '
-                    '(created; files of the same names are replaced). Required.'),
-    'model_name': ('ecn_level', 'Model name written into the record (the one ecn_node runs); '
-                                'decides model_role matched/mismatch/forced.'),
-    'delay_s': (0.0, "Torque delay the commands carry, s: ecn_node's output_delay_s. A wrong "
-                     'value shifts the expected warm-up gap and the recorded delay.'),
-    'bag': ('', "Bag to read subject/condition/mass from ('' = from replay/status)."),
-    'idle_timeout_s': (5.0, 'End the trial after this long without ground truth, s.'),
-    'drain_s': (5.0, 'After replay/status says finished: end once every sample sent has its '
-                     'command, or after this long without any message, s.'),
-    'figures': (True, 'Also draw figures/*.png (matplotlib; adds a few seconds).'),
-    'joint_names': (list(JOINT_NAMES), 'Names the streams use for hip_flexion_l, hip_flexion_r, '
-                                       "knee_flexion_l, knee_flexion_r (ecn_node's joint_names)."),
-}
 
 
 class EvaluatorNode(Node):
@@ -67,11 +49,7 @@ class EvaluatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('evaluator_node', **kwargs)
-        p = declare_and_read(self, PARAMETERS, ParameterError)
-        self.config = EvaluatorConfig(
-            out_dir=p['out_dir'], model_name=p['model_name'], delay_s=p['delay_s'],
-            bag=p['bag'], idle_timeout_s=p['idle_timeout_s'], drain_s=p['drain_s'],
-            figures=p['figures'], joint_names=tuple(p['joint_names']))
+        self.config = EvaluatorConfig(**declare_spec(self, EVALUATOR_NODE_SPEC, ParameterError))
         self.metadata: dict = {}
         if self.config.bag:
             doc = read_trial_metadata(self.config.bag)

@@ -15,70 +15,20 @@ Settings are checked before the bag folder is created: a bad one (exit 2) leaves
 
 from __future__ import annotations
 
-import array
 import functools
 import importlib
 import json
 import sys
 
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import String
 
 from exo_controller.ros.node_main import run_node
-from exo_controller.ros.parameters import warn_undeclared
+from exo_controller.ros.parameters import declare_spec
 from exo_eval.core.errors import ExoEvalError
-from exo_eval.core.node_config import ParameterError, RecorderConfig
-from exo_eval.core.recording import BagRecorder, DEFAULT_SEGMENT_S, RecordingError
+from exo_eval.core.node_config import ParameterError, RECORDER_NODE_SPEC, RecorderConfig
+from exo_eval.core.recording import BagRecorder, RecordingError
 from exo_eval.ros.qos import adapted_qos, publish_qos
-
-DEFAULT_TOPICS = ['joint_states', 'biomech/joint_moments', 'exo/torque_command']
-
-#: name -> (default, description). One place for every parameter (README table source).
-PARAMETERS: dict[str, tuple[object, str]] = {
-    'out': ('', 'Bag folder to create (rosbag2 version 9, MCAP). Must not exist: the node '
-                'refuses to start rather than overwrite.'),
-    'topics': (DEFAULT_TOPICS, 'Topics to record; relative names resolve in the node '
-                               'namespace. A topic without a publisher is subscribed when one '
-                               'appears.'),
-    'discovery_period_s': (0.1, 'Graph poll period for topics not yet subscribed, s. '
-                                'Messages published before the subscription exists are missed.'),
-    'queue_depth': (10000, 'Subscription queue depth; a full queue drops the oldest messages '
-                           '(lost, counted).'),
-    'status_period_s': (1.0, 'Period of the JSON counts on recorder/status, s (0 = off).'),
-    'segment_s': (DEFAULT_SEGMENT_S, 'The open part of the bag is closed into a complete MCAP '
-                                     'file this often, s (0 < segment_s <= 60): the most a '
-                                     'killed recorder loses. Larger values lose more.'),
-    'merge_on_close': (True, 'On a clean stop merge the segment files into one <bag>.mcap '
-                             '(false: keep the split bag).'),
-}
-#: Accepted Python types of each parameter's value and their name in error messages (an
-#: integer is accepted for a double: ROS users type `segment_s:=1`).
-_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
-    'out': ((str,), 'a string'), 'topics': ((list,), 'a list of topic names'),
-    'discovery_period_s': ((int, float), 'a number'), 'queue_depth': ((int,), 'an integer'),
-    'status_period_s': ((int, float), 'a number'), 'segment_s': ((int, float), 'a number'),
-    'merge_on_close': ((bool,), 'true or false')}
-
-
-def _value(node: Node, name: str) -> object:
-    """Parameter value checked against :data:`_TYPES`; ``[]`` (no element type in ROS) -> [].
-
-    :raises ParameterError: a value of another type (e.g. a string for a number).
-    """
-    try:
-        value = node.get_parameter(name).value
-    except ParameterUninitializedException:
-        value = None
-    allowed, what = _TYPES[name]
-    if value is None and list in allowed:  # `topics:=[]` arrives as "not set"
-        return []
-    if isinstance(value, (tuple, array.array)):
-        value = list(value)
-    if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
-        raise ParameterError(name, value, what)
-    return value
 
 
 def message_class(msgtype: str) -> type:
@@ -95,23 +45,11 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder_node', **kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            # dynamic typing: a wrong type is reported by _value as a ParameterError (exit 2)
-            # instead of an exception from rclpy, and `segment_s:=1` is accepted
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, dynamic_typing=True))
-        p = {name: _value(self, name) for name in PARAMETERS}
-        warn_undeclared(self, PARAMETERS)
-        self.config = RecorderConfig(
-            out=str(p['out']), topics=tuple(p['topics']),
-            discovery_period_s=float(p['discovery_period_s']), queue_depth=p['queue_depth'],
-            status_period_s=float(p['status_period_s']))
-        segment_s = float(p['segment_s'])
-        if not 0 < segment_s <= 60:
-            raise ParameterError('segment_s', p['segment_s'], '0 < segment_s <= 60 s')
+        self.config = RecorderConfig(**declare_spec(self, RECORDER_NODE_SPEC, ParameterError))
+        segment_s = self.config.segment_s
         pending = {self._resolve(t): t for t in self.config.topics}
         self.recorder = BagRecorder(self.config.out, segment_s=segment_s,
-                                    merge_on_close=p['merge_on_close'])
+                                    merge_on_close=self.config.merge_on_close)
         try:  # from here on the bag exists: whatever interrupts the start closes it
             self._pending = pending
             self._skipped: set[str] = set()

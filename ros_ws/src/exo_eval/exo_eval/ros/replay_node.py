@@ -28,39 +28,17 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from exo_controller.ros.parameters import declare_and_read
+from exo_controller.ros.parameters import declare_spec
 from exo_controller.ros.node_main import run_node
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.stamps import set_stamp_ns
 from exo_eval.core.bags import JOINT_STATES_TOPIC, MOMENTS_TOPIC, read_trial, stamps_ns
 from exo_eval.core.errors import ExoEvalError, InputFileError
-from exo_eval.core.node_config import ParameterError, ReplayConfig
+from exo_eval.core.node_config import ParameterError, REPLAY_NODE_SPEC, ReplayConfig
 from exo_eval.core.replay import ReplaySchedule, resync_start_ns
 from exo_eval.ros.qos import publish_qos, STATUS_QOS
 
 STATUS_TOPIC = 'replay/status'
-
-#: name -> (default, description). One place for every parameter (README table source).
-PARAMETERS: dict[str, tuple[object, str]] = {
-    'bag': ('', 'Trial bag folder (exo_eval layout). Missing or unreadable: the node exits 2 '
-                'naming the file.'),
-    'rate': (1.0, 'Real-time factor (1.0 = recorded timing, 20.0 = 20x faster; 0.01-1000). '
-                  "Stamps are the bag's own at any rate."),
-    'loop': (False, 'Start again at the end; stamps of later passes continue after the last '
-                    'one (never backwards).'),
-    'start_offset_s': (0.0, 'Bag time skipped at the start, s.'),
-    'publish_clock': (False, 'Publish /clock with the stamp of the last sample sent, so '
-                             'use_sim_time nodes follow the bag.'),
-    'wait_for_subscribers': (0, 'Start only when joint_states has at least this many '
-                                'subscriptions (0 = at once). Samples sent before a '
-                                'subscriber matched are lost to it.'),
-    'wait_for_moment_subscribers': (0, 'Same for biomech/joint_moments.'),
-    'start_delay_s': (0.5, 'Wall time between the subscriptions being there and the first '
-                           'sample, s, 0-60 (lets subscribers finish their side of '
-                           'discovery).'),
-    'exit_at_end': (True, 'Exit 0 at the end of the bag (not looping) once reliable '
-                          'subscribers acknowledged everything; false keeps the node alive.'),
-}
 
 
 class ReplayNode(Node):
@@ -68,16 +46,11 @@ class ReplayNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('replay_node', **kwargs)
-        p = declare_and_read(self, PARAMETERS, ParameterError)
-        self.config = ReplayConfig(
-            bag=p['bag'], rate=p['rate'], loop=p['loop'], start_offset_s=p['start_offset_s'],
-            publish_clock=p['publish_clock'], wait_for_subscribers=p['wait_for_subscribers'],
-            wait_for_moment_subscribers=p['wait_for_moment_subscribers'],
-            start_delay_s=p['start_delay_s'])
+        self.config = ReplayConfig(**declare_spec(self, REPLAY_NODE_SPEC, ParameterError))
         self.wait_for = (self.config.wait_for_subscribers,
                          self.config.wait_for_moment_subscribers)
         self.start_delay_s = self.config.start_delay_s
-        self.exit_at_end = p['exit_at_end']
+        self.exit_at_end = self.config.exit_at_end
         self.trial = read_trial(self.config.bag)
         stamps = stamps_ns(self.trial.time_s)
         if len(stamps) < 2:
