@@ -118,5 +118,14 @@ def test_train_hcn_myoleg_smoke_writes_a_policy(tmp_path):
                  '--out', str(out)]) == 0
     card = json.loads((out / 'policy_latest' / 'policy_card.json').read_text())
     assert card['training']['config']['human'] == 'myoleg'
+    from exo_sim.core.errors import PolicyFileError
+    from exo_sim.core.hcn import myoleg_env
+    from exo_sim.core.hcn.policy import load_policy
+    assert card['observation_names'] == list(myoleg_env.OBS_NAMES)
+    policy = load_policy(out / 'policy_latest', observation_names=myoleg_env.OBS_NAMES,
+                         action_names=myoleg_env.ACTION_NAMES)
+    assert policy(np.zeros(27)).shape == (6,)
+    with pytest.raises(PolicyFileError, match='observation_names'):
+        load_policy(out / 'policy_latest')  # the planar layout is refused
     state = json.loads((out / 'train_state.json').read_text())
     assert state['steps'] >= 512 and Path(state['last_checkpoint']).is_file()

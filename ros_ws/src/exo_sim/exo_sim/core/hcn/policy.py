@@ -58,8 +58,14 @@ class WalkPolicy:
         return np.clip(w @ x + b, -1.0, 1.0)
 
 
-def save_policy(folder: str | os.PathLike, policy: WalkPolicy, card_extra: dict) -> Path:
-    """Write ``policy_card.json`` + ``policy.safetensors`` into ``folder`` (created)."""
+def save_policy(folder: str | os.PathLike, policy: WalkPolicy, card_extra: dict, *,
+                observation_names: tuple[str, ...] = OBS_NAMES,
+                action_names: tuple[str, ...] = ACTION_NAMES) -> Path:
+    """Write ``policy_card.json`` + ``policy.safetensors`` into ``folder`` (created).
+
+    :param observation_names, action_names: the environment's layouts (default the planar
+        human's; :mod:`exo_sim.core.hcn.myoleg_env` has its own).
+    """
     tensors = {}
     for i, (w, b) in enumerate(policy.weights):
         tensors[f'layers.{i}.weight'] = np.ascontiguousarray(w, np.float32)
@@ -70,7 +76,7 @@ def save_policy(folder: str | os.PathLike, policy: WalkPolicy, card_extra: dict)
         'architecture': {'layer_sizes': [int(policy.weights[0][0].shape[1])]
                          + [int(w.shape[0]) for w, _ in policy.weights],
                          'activation': policy.activation, 'output': 'linear, clipped to [-1, 1]'},
-        'observation_names': list(OBS_NAMES), 'action_names': list(ACTION_NAMES),
+        'observation_names': list(observation_names), 'action_names': list(action_names),
         'obs_normalization': {'mean': [float(v) for v in policy.obs_mean],
                               'var': [float(v) for v in 1.0 / policy.obs_scale ** 2 - 1e-8],
                               'clip': policy.clip_obs, 'epsilon': 1e-8},
@@ -79,8 +85,12 @@ def save_policy(folder: str | os.PathLike, policy: WalkPolicy, card_extra: dict)
     return save_mlp_folder(folder, FOLDER_SPEC, card, tensors)
 
 
-def load_policy(folder: str | os.PathLike) -> WalkPolicy:
+def load_policy(folder: str | os.PathLike, *, observation_names: tuple[str, ...] = OBS_NAMES,
+                action_names: tuple[str, ...] = ACTION_NAMES) -> WalkPolicy:
     """Load a policy folder; validates the card and the tensors against this code.
+
+    :param observation_names, action_names: the layouts the card must name (default the
+        planar human's).
 
     :raises PolicyFileError: (a :class:`~exo_controller.core.errors.ModelError`) files
         missing, unreadable JSON, a card field missing, mistyped or differing from the code
@@ -88,7 +98,9 @@ def load_policy(folder: str | os.PathLike) -> WalkPolicy:
         misshaped tensors, weights that do not match the card's digest, non-finite weights.
     :warns UnverifiedWeightsWarning: the card has no weights digest (loaded unchecked).
     """
-    loaded = load_mlp_folder(folder, FOLDER_SPEC, check_card=_check_card,
+    loaded = load_mlp_folder(folder, FOLDER_SPEC,
+                             check_card=lambda card, path: _check_card(
+                                 card, path, observation_names, action_names),
                              check_tensors=_check_tensors)
     card = loaded.card
     weights = layer_stack(loaded.tensors, card['architecture']['layer_sizes'],
@@ -101,17 +113,18 @@ def load_policy(folder: str | os.PathLike) -> WalkPolicy:
                       clip_obs=float(norm['clip']), card=card)
 
 
-def _check_card(card: dict, card_path: Path) -> None:
+def _check_card(card: dict, card_path: Path, obs_names: tuple[str, ...] = OBS_NAMES,
+                action_names: tuple[str, ...] = ACTION_NAMES) -> None:
     require_equal(card, card_path, {'format_version': POLICY_FORMAT_VERSION,
-                                    'observation_names': list(OBS_NAMES),
-                                    'action_names': list(ACTION_NAMES)}, FOLDER_SPEC)
+                                    'observation_names': list(obs_names),
+                                    'action_names': list(action_names)}, FOLDER_SPEC)
     sizes = card_value(card, card_path, 'architecture.layer_sizes', list, FOLDER_SPEC)
     if len(sizes) < 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0
                                  for n in sizes) \
-            or sizes[0] != len(OBS_NAMES) or sizes[-1] != len(ACTION_NAMES):
+            or sizes[0] != len(obs_names) or sizes[-1] != len(action_names):
         raise PolicyFileError(str(card_path), 'card does not match the code',
                               'architecture.layer_sizes',
-                              f'positive integers from {len(OBS_NAMES)} to {len(ACTION_NAMES)}',
+                              f'positive integers from {len(obs_names)} to {len(action_names)}',
                               sizes)
     activation = card_value(card, card_path, 'architecture.activation', str, FOLDER_SPEC)
     if activation not in _ACTIVATIONS:
@@ -120,11 +133,11 @@ def _check_card(card: dict, card_path: Path) -> None:
     for key in ('mean', 'var'):
         field = f'obs_normalization.{key}'
         values = card_value(card, card_path, field, list, FOLDER_SPEC)
-        if len(values) != len(OBS_NAMES) or not all(
+        if len(values) != len(obs_names) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
                 and (key == 'mean' or v >= 0) for v in values):
             raise PolicyFileError(str(card_path), 'bad observation normalization', field,
-                                  f'{len(OBS_NAMES)} finite numbers'
+                                  f'{len(obs_names)} finite numbers'
                                   + (' >= 0' if key == 'var' else ''), values)
     clip = card_value(card, card_path, 'obs_normalization.clip', (int, float), FOLDER_SPEC)
     if not (np.isfinite(clip) and clip > 0):

@@ -186,7 +186,8 @@ def assist_for(p: float, cfg: TrainConfig) -> float:
 
 
 def export_policy(model, vecnorm, folder: Path, extra: dict, *,
-                  speed_input_range_mps: tuple[float, float] | None = None) -> Path:
+                  speed_input_range_mps: tuple[float, float] | None = None,
+                  human: str = 'planar') -> Path:
     """Write the SB3 actor mean + VecNormalize obs stats as a safetensors policy.
 
     :param speed_input_range_mps: (lo, hi) m/s of a policy trained with the speed loop in the
@@ -202,6 +203,10 @@ def export_policy(model, vecnorm, folder: Path, extra: dict, *,
                         obs_var=vecnorm.obs_rms.var, clip_obs=float(vecnorm.clip_obs))
     if speed_input_range_mps is not None:
         extra = {**extra, 'speed_input_range_mps': [float(v) for v in speed_input_range_mps]}
+    if human == 'myoleg':
+        from exo_sim.core.hcn import myoleg_env
+        return save_policy(folder, policy, extra, observation_names=myoleg_env.OBS_NAMES,
+                           action_names=myoleg_env.ACTION_NAMES)
     return save_policy(folder, policy, extra)
 
 
@@ -338,7 +343,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
                          'config': {k: (list(v) if isinstance(v, tuple) else v)
                                     for k, v in cfg.__dict__.items()}}},
                       speed_input_range_mps=(cfg.speed_input_range_mps
-                                             if cfg.speed_regulation else None))
+                                             if cfg.speed_regulation else None),
+                      human=cfg.human)
         state_path.write_text(json.dumps({'total_steps': cfg.total_steps, 'seed': cfg.seed,
                                           'curriculum_steps': curriculum_steps,
                                           'last_checkpoint': str(zip_path),
