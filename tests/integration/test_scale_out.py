@@ -33,12 +33,14 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def test_train_hcn_resumes_after_a_worker_process_is_killed(tmp_path):
+@pytest.mark.parametrize('rollout', ['lockstep', 'worker'])
+def test_train_hcn_resumes_after_a_worker_process_is_killed(tmp_path, rollout):
     out = tmp_path / 'hcn'
     log = open(tmp_path / 'train.log', 'w+')
     # 2 environments x 512 steps per rollout: 3 rollouts, the kill lands in one of them
     proc = subprocess.Popen(['exo-sim', 'train-hcn', '--steps', '3072', '--n-envs', '2',
-                             '--workers', '2', '--checkpoint-s', '1e9', '--out', str(out)],
+                             '--workers', '2', '--checkpoint-s', '1e9', '--out', str(out),
+                             '--rollout', rollout],
                             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             start_new_session=True)
     try:
