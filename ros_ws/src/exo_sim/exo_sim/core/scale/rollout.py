@@ -28,6 +28,7 @@ What differs from the lockstep path (docs/scaling.md):
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from gymnasium import spaces
@@ -66,11 +67,13 @@ def collect_segment(group, request: dict) -> dict:
         (normalized, what the policy saw), ``actions`` (unclipped), ``values``, ``log_probs``,
         ``rewards`` (raw), ``episode_starts``, ``dones``, ``next_obs`` (raw), ``terminal_values``
         (the value of a truncated episode's last observation, else 0); ``infos`` (n_steps lists
-        of dicts); ``last_values`` (of the final observations).
+        of dicts); ``last_values`` (of the final observations); ``cpu_s`` and ``wall_s`` (the
+        worker's process CPU time and wall time for the segment, s).
     :raises RuntimeError: no policy yet, or the environments were never reset.
     """
     from stable_baselines3.common.utils import obs_as_tensor
 
+    cpu0, wall0 = time.process_time(), time.monotonic()
     spec = request.get('spec')
     if spec is not None:
         th.set_num_threads(1)
@@ -134,13 +137,15 @@ def collect_segment(group, request: dict) -> dict:
     with th.no_grad():
         last = policy.predict_values(obs_as_tensor(normalize(raw), policy.device))
     out['last_values'] = last.cpu().numpy().reshape(-1).astype(np.float32)
+    out['cpu_s'] = time.process_time() - cpu0
+    out['wall_s'] = time.monotonic() - wall0
     return out
 
 
 def _merge(segments: list[dict]) -> dict:
     """Concatenate the groups' segments along the environment axis (groups in order)."""
     merged = {k: np.concatenate([s[k] for s in segments], axis=1)
-              for k in segments[0] if k not in ('infos', 'last_values')}
+              for k in segments[0] if k not in ('infos', 'last_values', 'cpu_s', 'wall_s')}
     merged['last_values'] = np.concatenate([s['last_values'] for s in segments])
     n_steps = len(segments[0]['infos'])
     merged['infos'] = [[info for s in segments for info in s['infos'][t]]
@@ -167,7 +172,15 @@ class RolloutPPO(PPO):
     """PPO whose rollouts are collected by the workers (module doc); the update is stock.
 
     The training env must be a GroupedVecEnv, optionally wrapped in one VecNormalize.
+    ``rollout_timings`` gets one dict per rollout: ``worker_cpu_s`` and ``worker_wall_s`` (per
+    worker), ``learner_wait_s`` (learner wall time waiting for the segments) and
+    ``learner_merge_cpu_s`` (its CPU time merging them into the buffer), all in s.
     """
+
+    rollout_timings: list[dict]
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), 'rollout_timings']
 
     def _rollout_request(self, venv, vecnorm) -> dict:
         weights = {k: v.detach().cpu().numpy() for k, v in self.policy.state_dict().items()}
@@ -204,7 +217,10 @@ class RolloutPPO(PPO):
             if not venv.rollout_ready[k]:
                 req['spec'] = self._spec(group.start)
             calls[k] = ('collect_rollout', req)
+        wait0 = time.monotonic()
         results = venv._gather(calls)
+        wait_s = time.monotonic() - wait0
+        cpu0 = time.process_time()
         for k in calls:
             venv.rollout_ready[k] = True
         seg = _merge([results[k] for k in range(len(venv.groups))])
@@ -245,6 +261,13 @@ class RolloutPPO(PPO):
         self._last_episode_starts = dones
         values = th.as_tensor(seg['last_values'])
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        if not hasattr(self, 'rollout_timings'):
+            self.rollout_timings = []
+        self.rollout_timings.append({
+            'worker_cpu_s': [round(results[k]['cpu_s'], 3) for k in sorted(results)],
+            'worker_wall_s': [round(results[k]['wall_s'], 3) for k in sorted(results)],
+            'learner_wait_s': round(wait_s, 3),
+            'learner_merge_cpu_s': round(time.process_time() - cpu0, 3)})
         callback.update_locals({'new_obs': new_obs, 'dones': dones, 'values': values})
         callback.on_rollout_end()
         return True
