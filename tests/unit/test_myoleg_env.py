@@ -127,5 +127,11 @@ def test_train_hcn_myoleg_smoke_writes_a_policy(tmp_path):
     assert policy(np.zeros(27)).shape == (6,)
     with pytest.raises(PolicyFileError, match='observation_names'):
         load_policy(out / 'policy_latest')  # the planar layout is refused
+    from exo_sim.core.hcn.publish import publish_policy
+    published = publish_policy(out, tmp_path / 'models' / 'hcn_myoleg', table=None,
+                               command='exo-sim train-hcn --human myoleg --smoke')
+    card = json.loads((published / 'policy_card.json').read_text())
+    assert card['training']['total_env_steps'] >= 512
+    assert card['observation_names'] == list(myoleg_env.OBS_NAMES)
     state = json.loads((out / 'train_state.json').read_text())
     assert state['steps'] >= 512 and Path(state['last_checkpoint']).is_file()

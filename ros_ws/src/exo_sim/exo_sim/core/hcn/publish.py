@@ -35,6 +35,22 @@ def read_training_logs(log_paths: list[Path], up_to_steps: int | None = None) ->
     return rows
 
 
+def _layouts(folder: Path) -> dict:
+    """Return load_policy's layout keywords for the human a policy was trained for.
+
+    A myoleg policy (card ``training.config.human``) has the MyoLeg environment's layouts.
+    """
+    try:
+        human = json.loads((folder / CARD_FILE).read_text())['training']['config']['human']
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}  # the planar layouts; load_policy reports an unreadable card
+    if human != 'myoleg':
+        return {}
+    from exo_sim.core.hcn import myoleg_env
+    return {'observation_names': myoleg_env.OBS_NAMES,
+            'action_names': myoleg_env.ACTION_NAMES}
+
+
 def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | None,
                    command: str, notes: str = '', policy_dir: str | Path | None = None,
                    log_paths: list[str | Path] | None = None) -> Path:
@@ -50,7 +66,8 @@ def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | No
     """
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     src = Path(policy_dir) if policy_dir is not None else run_dir / 'policy_latest'
-    load_policy(src)  # validates
+    layouts = _layouts(src)
+    load_policy(src, **layouts)  # validates
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src / WEIGHTS_FILE, out_dir / WEIGHTS_FILE)
     card = json.loads((src / CARD_FILE).read_text())
@@ -87,5 +104,5 @@ def publish_policy(run_dir: str | Path, out_dir: str | Path, *, table: dict | No
                            'walks_total': len(rows_t), 'duration_s': duration}
     card['notes'] = notes
     (out_dir / CARD_FILE).write_text(json.dumps(card, indent=2) + '\n')
-    load_policy(out_dir)
+    load_policy(out_dir, **layouts)
     return out_dir
