@@ -186,7 +186,8 @@ def collect_segment(group, request: dict) -> dict:
     if group.last_obs is None:
         raise RuntimeError('collect_rollout: the environments were never reset')
     policy = group.rollout_state['policy']
-    policy.load_state_dict({k: th.as_tensor(v) for k, v in request['weights'].items()})
+    # a copy: arrays from Ray's object store are read-only
+    policy.load_state_dict({k: th.tensor(v) for k, v in request['weights'].items()})
     actor = (_NumpyActor(policy, group.rollout_state['rng']) if _NumpyActor.supports(policy)
              else _TorchActor(policy))
     space = policy.action_space
