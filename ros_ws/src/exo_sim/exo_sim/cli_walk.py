@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
                    'rendering, MUJOCO_GL=egl or osmesa) and <name>_snapshots.png')
     p.add_argument('--out', required=True, help='output folder')
     p.set_defaults(func=run)
-    t = sub.add_parser('walk-table', help='walk every body x speed x slope of the issue table')
+    t = sub.add_parser('walk-table', help='walk every body x speed x slope (3 bodies x speeds x slopes)')
     t.add_argument('--duration', type=float, default=30.0, help='simulated seconds per walk')
     t.add_argument('--policy', default='', help='human policy folder (default '
                    'models/human_policy)')
