@@ -14,7 +14,7 @@ import pytest
 from helpers.ray_cluster import LocalRayCluster
 from helpers.ros_env import wait_until
 from exo_sim.core.walk.runner import default_policy_dir, resolve_policy
-from exo_sim.core.walk.walk import run_walk_table
+from exo_sim.core.walk.table import run_walk_table
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(default_policy_dir() is None,

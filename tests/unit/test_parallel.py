@@ -137,7 +137,7 @@ def test_training_gives_the_same_weights_with_one_and_two_workers(tmp_path):
 
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
 def test_walk_table_rows_do_not_depend_on_the_workers():
-    from exo_sim.core.walk.walk import run_walk_table
+    from exo_sim.core.walk.table import run_walk_table
     policy = resolve_policy('')
     kwargs = dict(policy=policy, speeds=(1.2,), slopes=(0.0, 5.0),
                   bodies={'small': (1.55, 53.6)})

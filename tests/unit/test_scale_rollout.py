@@ -37,7 +37,7 @@ def test_a_segment_is_what_stepping_its_actions_gives():
     """Observations, rewards, dones, values and log-probs of a worker segment are consistent."""
     import torch as th
     from stable_baselines3.common.vec_env import DummyVecEnv
-    from exo_sim.core.scale.rollout import collect_segment
+    from exo_sim.core.scale.segment import collect_segment
     group = EnvGroup([_ENV, _ENV])
     group.reset([11, 12], [{}, {}])
     obs_space, action_space = group.spaces()

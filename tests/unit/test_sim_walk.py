@@ -82,7 +82,7 @@ def test_walk_bag_is_readable_rosbag2_mcap(tmp_path):
 
 
 def test_walk_table_markdown_counts_successes():
-    from exo_sim.core.walk.walk import tracks_speed, walk_table_markdown
+    from exo_sim.core.walk.table import tracks_speed, walk_table_markdown
     errors = {-5.0: 0.10, 0.0: 0.15, 5.0: 0.0}  # the +5 walk falls: not counted either way
     rows = [{'body': 'median', 'speed_mps': 1.2, 'slope_deg': s, 'fell': s > 0,
              'time_walked_s': 3.0 if s <= 0 else 1.5, 'mean_speed_mps': 1.1,

@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
                    'rendering, MUJOCO_GL=egl or osmesa) and <name>_snapshots.png')
     p.add_argument('--out', required=True, help='output folder')
     p.set_defaults(func=run)
-    t = sub.add_parser('walk-table', help='walk every body x speed x slope (3 bodies x speeds x slopes)')
+    t = sub.add_parser('walk-table', help='walk every body x speed x slope, one row per walk')
     t.add_argument('--duration', type=float, default=30.0, help='simulated seconds per walk')
     t.add_argument('--policy', default='', help='human policy folder (default '
                    'models/human_policy)')
@@ -64,7 +64,7 @@ def run_table(args) -> int:
     from exo_sim.cli_options import resolve_workers
     from exo_sim.core.errors import ExoSimError
     from exo_sim.core.walk.runner import resolve_policy
-    from exo_sim.core.walk.walk import run_walk_table, walk_table_markdown
+    from exo_sim.core.walk.table import run_walk_table, walk_table_markdown
     try:
         speeds = tuple(float(v) for v in args.speeds.split(','))
         slopes = tuple(float(v) for v in args.slopes.split(','))

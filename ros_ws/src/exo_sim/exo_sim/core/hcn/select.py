@@ -55,7 +55,7 @@ def export_checkpoint(run: Path, steps: int,
 
 def score(rows: list[dict]) -> dict:
     """Return walk-table counts and the level 1.2 m/s median-body moment correlations."""
-    from exo_sim.core.walk.walk import tracks_speed
+    from exo_sim.core.walk.table import tracks_speed
     ok = [r for r in rows if not r['fell']]
     within = [r for r in ok if tracks_speed(r)]
     level = [r for r in rows if r['body'] == 'median' and r['speed_mps'] == 1.2
@@ -99,7 +99,7 @@ def select_checkpoints(run: str | Path, duration_s: float, *, min_steps: int = 0
     :raises ConfigError: not a run folder, or ``every`` < 1.
     """
     from exo_sim.core.hcn.policy import load_policy
-    from exo_sim.core.walk.walk import run_walk_table
+    from exo_sim.core.walk.table import run_walk_table
     run = Path(run)
     if every < 1:
         raise ConfigError(f'--every must be >= 1, got {every}')

@@ -32,7 +32,7 @@ class EnvGroup:
         #: whether it starts an episode: where a rollout segment continues
         self.last_obs: list | None = None
         self.episode_starts: list[bool] = [True] * len(self.envs)
-        #: worker-side state of :func:`exo_sim.core.scale.rollout.collect_segment`
+        #: worker-side state of :func:`exo_sim.core.scale.segment.collect_segment`
         self.rollout_state: Any = None
 
     def spaces(self) -> tuple[Any, Any]:
@@ -72,7 +72,7 @@ class EnvGroup:
 
     def collect_rollout(self, request: dict) -> dict:
         """Collect a whole rollout segment with a copy of the policy (scale/rollout.py)."""
-        from exo_sim.core.scale.rollout import collect_segment
+        from exo_sim.core.scale.segment import collect_segment
         return collect_segment(self, request)
 
     def call(self, local: Sequence[int], name: str, args: tuple, kwargs: dict) -> list:

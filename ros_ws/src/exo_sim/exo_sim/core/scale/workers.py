@@ -17,7 +17,7 @@ from exo_sim.core.errors import ConfigError, ExoSimError
 
 #: Modules the forkserver imports once, so that forked workers start without importing them.
 PRELOAD_MODULES = ['exo_sim.core.hcn.env', 'exo_sim.core.scale.env_group',
-                   'exo_sim.core.walk.walk', 'exo_sim.core.ecn.dataset']
+                   'exo_sim.core.walk.table', 'exo_sim.core.ecn.dataset']
 
 
 class WorkerError(ExoSimError):
