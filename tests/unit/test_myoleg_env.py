@@ -135,3 +135,19 @@ def test_train_hcn_myoleg_smoke_writes_a_policy(tmp_path):
     assert card['observation_names'] == list(myoleg_env.OBS_NAMES)
     state = json.loads((out / 'train_state.json').read_text())
     assert state['steps'] >= 512 and Path(state['last_checkpoint']).is_file()
+
+
+POLICY = Path(__file__).resolve().parents[2] / 'models' / 'human_policy_myoleg'
+
+
+@pytest.mark.skipif(not (POLICY / 'policy_card.json').is_file(), reason='no MyoLeg policy')
+def test_the_committed_policy_walks_longer_than_the_controller_alone():
+    from exo_sim.core.hcn import myoleg_env as me
+    from exo_sim.core.hcn.policy import load_policy
+    policy = load_policy(POLICY, observation_names=me.OBS_NAMES, action_names=me.ACTION_NAMES)
+    env = me.MyoLegWalkEnv(assistance=me.NO_ASSISTANCE)
+    alone = me.time_walked_s(env, None, 3.0, speed_mps=1.2)
+    walked = me.time_walked_s(env, policy, 3.0, speed_mps=1.2)
+    # docs/musculoskeletal.md: 0.90 s alone, 1.63 s with the policy (median body, 1.2 m/s)
+    assert alone == pytest.approx(0.90, abs=0.02)
+    assert walked > alone + 0.5
