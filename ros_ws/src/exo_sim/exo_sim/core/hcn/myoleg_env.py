@@ -41,8 +41,8 @@ alone.
 | 21-22 | foot contact left, right (normal force > 20 N) | 0/1 |
 | 23-26 | exo torque hip_l, hip_r, knee_l, knee_r over the last control step / mass | N*m/kg |
 
-**Assistance during training** (issue 13 item 3: the human walks with exo torque so it can
-respond): at reset, with probability ``AssistanceRanges.probability`` an episode gets an
+**Assistance during training** (the human walks with exo torque so that it learns to
+respond to it): at reset, with probability ``AssistanceRanges.probability`` an episode gets an
 assistance gain ``g`` drawn uniformly from ``gain`` and commands
 ``tau_exo = g x mass x M_ref(phase)`` at hips and knees (the reference moments of the
 commanded speed, N*m/kg; an ECN-like share of the biological moment), clipped to +/- 50 N*m;
