@@ -23,11 +23,19 @@ MODELS = Path(__file__).resolve().parents[2] / 'models'
 SPEC = MlpFolderSpec(kind='test', card_file='card.json', weights_file='w.safetensors')
 
 
+def _load_myoleg_policy(folder):
+    from exo_sim.core.hcn import myoleg_env
+    return load_policy(folder, observation_names=myoleg_env.OBS_NAMES,
+                       action_names=myoleg_env.ACTION_NAMES)
+
+
 def _committed_folders():
     """(folder, loader) of every committed MLP folder under models/."""
     folders = []
     for card in sorted(MODELS.glob('**/*card.json')):
-        if card.name == POLICY_CARD:
+        if card.name == POLICY_CARD and card.parent.name == 'human_policy_myoleg':
+            folders.append((card.parent, _load_myoleg_policy))
+        elif card.name == POLICY_CARD:
             folders.append((card.parent, load_policy))
         elif card.parent.name == 'mcn':
             folders.append((card.parent, load_mcn))
@@ -50,9 +58,9 @@ def _policy(seed=0):
 
 def test_every_committed_card_carries_the_digest_of_its_weights():
     folders = _committed_folders()
-    # 5 ECNs, the MCN, the MyoLeg MCN, the terrain selector, the human policy and the 7 of the
-    # pool
-    assert len(folders) == 16
+    # 5 ECNs, the MCN, the MyoLeg MCN, the terrain selector, the human policy, the MyoLeg human
+    # policy and the 7 of the pool
+    assert len(folders) == 17
     with warnings.catch_warnings():
         warnings.simplefilter('error', UnverifiedWeightsWarning)
         for folder, loader in folders:
