@@ -42,8 +42,9 @@ import numpy as np
 from exo_controller.core.mlp_folder import card_value, environment_versions, layer_stack, \
     load_mlp_folder, MlpFolderSpec, require_equal, save_mlp_folder
 from exo_sim.core.errors import McnFileError
-from exo_sim.core.mcn.network import _reference_moments, INPUT_NAMES, McnDataset, mcn_loss, \
-    moment_profiles, NumpyMcn, optimal_activations, SampleConfig, subset, tracking_metrics
+from exo_sim.core.mcn.network import _reference_moments, fit_mcn, INPUT_NAMES, McnDataset, \
+    mcn_loss, moment_profiles, NumpyMcn, optimal_activations, SampleConfig, subset, \
+    tracking_metrics
 from exo_sim.core.sim.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MEDIAN_HEIGHT_M, \
     MEDIAN_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
 from exo_sim.core.sim.model_builder import LEG_JOINTS
@@ -208,19 +209,7 @@ def train_myoleg_mcn(config: TrainMyoLegMcnConfig, *,
     t_data = time.monotonic() - t0
     say(f'train-mcn-myoleg: data in {t_data:.0f} s')
     net = make_myoleg_mcn(mm.n_muscles, config.seed)
-    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(config.steps, 1),
-                                                       eta_min=config.lr * 0.05)
-    x = torch.tensor(train.inputs(), dtype=torch.float32)
-    big_l = torch.tensor(train.big_l, dtype=torch.float32)
-    b = torch.tensor(train.b, dtype=torch.float32)
-    tau = torch.tensor(train.torque_des_nm, dtype=torch.float32)
-    inv_m = torch.tensor(1.0 / train.mass_kg, dtype=torch.float32)[:, None]
-    gen = torch.Generator().manual_seed(config.seed)
-    np_net = NumpyMcn.from_torch(net)
-    initial = mcn_loss(held, np_net.forward_inputs(held.inputs()), config.w_effort)
-    say(f'train-mcn-myoleg: initial held-out loss {initial:.5f}')
-    history = [{'step': 0, 'heldout_loss': initial}]
+    history: list[dict] = []
     record = {'command': config.command, 'model': MYO_MODEL, 'samples': config.samples,
               'heldout_samples': config.heldout_samples, 'steps': config.steps,
               'batch_size': config.batch_size, 'lr': config.lr, 'w_effort': config.w_effort,
@@ -231,25 +220,15 @@ def train_myoleg_mcn(config: TrainMyoLegMcnConfig, *,
                            if k not in ('n_samples', 'seed', 'n_bodies')},
               'data_s': round(t_data, 2), 'history': history,
               'versions': environment_versions()}
-    for step in range(1, config.steps + 1):
-        idx = torch.randint(0, len(train), (config.batch_size,), generator=gen)
-        a = net(x[idx])
-        err = (torch.einsum('njm,nm->nj', big_l[idx], a) + b[idx] - tau[idx]) * inv_m[idx]
-        loss = ((err ** 2).sum(1) + config.w_effort * (a ** 2).sum(1)).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-        if step % config.log_every == 0 or step == config.steps:
-            np_net = NumpyMcn.from_torch(net)
-            held_loss = mcn_loss(held, np_net.forward_inputs(held.inputs()), config.w_effort)
-            history.append({'step': step, 'train_batch_loss': loss.item(),
-                            'heldout_loss': held_loss})
-            say(f'train-mcn-myoleg: step {step}/{config.steps} batch loss {loss.item():.5f} '
-                f'held-out {held_loss:.5f} ({time.monotonic() - t0:.0f} s)')
-        if config.checkpoint and step % config.checkpoint_every == 0 and step < config.steps:
-            save_myoleg_mcn(config.checkpoint, NumpyMcn.from_torch(net), names, {
-                'training': {**record, 'checkpoint_step': step}})
+
+    def checkpoint(step: int, net) -> None:
+        save_myoleg_mcn(config.checkpoint, NumpyMcn.from_torch(net), names, {
+            'training': {**record, 'checkpoint_step': step}})
+
+    fit_mcn(net, train, held, config, history, label='train-mcn-myoleg', say=say, t0=t0,
+            on_checkpoint=checkpoint if config.checkpoint else None,
+            checkpoint_every=config.checkpoint_every)
+    initial = history[0]['heldout_loss']
     np_net = NumpyMcn.from_torch(net)
     held_act = np_net.forward_inputs(held.inputs())
     n_opt = min(config.optimal_check_samples, len(held))

@@ -365,6 +365,53 @@ class TrainMcnConfig:
     sample: SampleConfig = field(default_factory=SampleConfig)
 
 
+def fit_mcn(net, train: McnDataset, held: McnDataset, config, history: list[dict], *,
+            label: str, say: Callable[[str], None], t0: float,
+            on_checkpoint: Callable[[int, object], None] | None = None,
+            checkpoint_every: int = 0) -> None:
+    """Fit the torch MCN ``net`` in place on ``train`` with the loss of :func:`mcn_loss`.
+
+    Adam (``config.lr``, cosine schedule down to 5 %), ``config.steps`` minibatches of
+    ``config.batch_size`` drawn with a generator seeded by ``config.seed``; ``config.w_effort``
+    weighs the activation effort. Appends to ``history`` the held-out loss before training
+    (step 0) and every ``config.log_every`` steps and at the end (with the batch loss), and
+    says a progress line each time, prefixed by ``label`` (``t0``: monotonic start, s).
+    ``on_checkpoint(step, net)`` is called every ``checkpoint_every`` steps before the last.
+    """
+    import torch
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(config.steps, 1),
+                                                       eta_min=config.lr * 0.05)
+    x = torch.tensor(train.inputs(), dtype=torch.float32)
+    big_l = torch.tensor(train.big_l, dtype=torch.float32)
+    b = torch.tensor(train.b, dtype=torch.float32)
+    tau = torch.tensor(train.torque_des_nm, dtype=torch.float32)
+    inv_m = torch.tensor(1.0 / train.mass_kg, dtype=torch.float32)[:, None]
+    gen = torch.Generator().manual_seed(config.seed)
+    np_net = NumpyMcn.from_torch(net)
+    initial = mcn_loss(held, np_net.forward_inputs(held.inputs()), config.w_effort)
+    say(f'{label}: initial held-out loss {initial:.5f}')
+    history.append({'step': 0, 'heldout_loss': initial})
+    for step in range(1, config.steps + 1):
+        idx = torch.randint(0, len(train), (config.batch_size,), generator=gen)
+        a = net(x[idx])
+        err = (torch.einsum('njm,nm->nj', big_l[idx], a) + b[idx] - tau[idx]) * inv_m[idx]
+        loss = ((err ** 2).sum(1) + config.w_effort * (a ** 2).sum(1)).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        if step % config.log_every == 0 or step == config.steps:
+            np_net = NumpyMcn.from_torch(net)
+            held_loss = mcn_loss(held, np_net.forward_inputs(held.inputs()), config.w_effort)
+            history.append({'step': step, 'train_batch_loss': loss.item(),
+                            'heldout_loss': held_loss})
+            say(f'{label}: step {step}/{config.steps} batch loss {loss.item():.5f} '
+                f'held-out {held_loss:.5f} ({time.monotonic() - t0:.0f} s)')
+        if on_checkpoint is not None and step % checkpoint_every == 0 and step < config.steps:
+            on_checkpoint(step, net)
+
+
 def train_mcn(config: TrainMcnConfig, *, progress: Callable[[str], None] | None = print
               ) -> tuple[NumpyMcn, dict]:
     """Train an MCN; returns the numpy network and its card (training record, results)."""
@@ -383,35 +430,9 @@ def train_mcn(config: TrainMcnConfig, *, progress: Callable[[str], None] | None 
     held = sample_dataset(held_cfg, progress=say)
     t_data = time.monotonic() - t0
     net = make_mcn(config.seed)
-    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(config.steps, 1),
-                                                       eta_min=config.lr * 0.05)
-    x = torch.tensor(train.inputs(), dtype=torch.float32)
-    big_l = torch.tensor(train.big_l, dtype=torch.float32)
-    b = torch.tensor(train.b, dtype=torch.float32)
-    tau = torch.tensor(train.torque_des_nm, dtype=torch.float32)
-    inv_m = torch.tensor(1.0 / train.mass_kg, dtype=torch.float32)[:, None]
-    gen = torch.Generator().manual_seed(config.seed)
-    np_net = NumpyMcn.from_torch(net)
-    initial = mcn_loss(held, np_net.forward_inputs(held.inputs()), config.w_effort)
-    say(f'train-mcn: initial held-out loss {initial:.5f}')
-    history = [{'step': 0, 'heldout_loss': initial}]
-    for step in range(1, config.steps + 1):
-        idx = torch.randint(0, len(train), (config.batch_size,), generator=gen)
-        a = net(x[idx])
-        err = (torch.einsum('njm,nm->nj', big_l[idx], a) + b[idx] - tau[idx]) * inv_m[idx]
-        loss = ((err ** 2).sum(1) + config.w_effort * (a ** 2).sum(1)).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-        if step % config.log_every == 0 or step == config.steps:
-            np_net = NumpyMcn.from_torch(net)
-            held_loss = mcn_loss(held, np_net.forward_inputs(held.inputs()), config.w_effort)
-            history.append({'step': step, 'train_batch_loss': loss.item(),
-                            'heldout_loss': held_loss})
-            say(f'train-mcn: step {step}/{config.steps} batch loss {loss.item():.5f} '
-                f'held-out {held_loss:.5f} ({time.monotonic() - t0:.0f} s)')
+    history: list[dict] = []
+    fit_mcn(net, train, held, config, history, label='train-mcn', say=say, t0=t0)
+    initial = history[0]['heldout_loss']
     np_net = NumpyMcn.from_torch(net)
     train_act = np_net.forward_inputs(train.inputs())
     held_act = np_net.forward_inputs(held.inputs())
