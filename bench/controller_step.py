@@ -25,15 +25,13 @@ import argparse
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from bench.common import (DomainLease, gait, joint_state_msg, progress, PythonNodeProcess,
-                          REPO_ROOT, ros_env, save_test_model)
+from bench.common import gait, progress, REPO_ROOT, save_test_model
 from bench.stats import percentile
 
 BASELINE_COMMIT = '6c1a92f'
@@ -163,41 +161,14 @@ def _loop_in_process(mode: str, steps: int, pythonpath_first: Path | None
 
 def node_durations_ns(steps: int, pythonpath_first: Path | None, tmp: Path) -> list[int]:
     """``controller.step`` durations inside :mod:`bench.ecn_node_timed`, fed at 100 Hz."""
-    import rclpy
-    from bench.node_latency import RoundTripProbe
-    from exo_controller.core.features import JOINT_NAMES
-    lease = DomainLease()
+    from bench.node_latency import feed_timed_node
     model = tmp / 'ecn_bench'
     if not model.exists():
         save_test_model(model)
     out = tmp / f'timings_{time.monotonic_ns()}.json'
-    node = PythonNodeProcess('bench.ecn_node_timed',
-                             env=_env(pythonpath_first, ros_env(lease.domain_id)),
-                             log_path=tmp / 'ecn_node_timed.log',
-                             params={'model': str(model), 'trigger': 'message',
-                                     'timings_out': str(out)},
-                             extra_args=['-r', '__ns:=/ecn'])
-    rclpy.init(domain_id=lease.domain_id)
-    probe = None
-    try:
-        probe = RoundTripProbe(('ecn',))
-        probe.wait_matched()
-        probe.handshake(JOINT_NAMES)
-        angle, velocity = gait(steps)
-        next_tick = time.perf_counter_ns()
-        for k in range(steps):
-            probe.spin_until(next_tick)
-            probe.pubs['ecn'].publish(joint_state_msg(10_000_000_000 + k * 10_000_000,
-                                                      JOINT_NAMES, angle[k], velocity[k]))
-            next_tick += 10_000_000
-        probe.spin(0.3)
-    finally:
-        if probe is not None:
-            probe.close()
-        rclpy.try_shutdown()
-        node.stop(signal.SIGINT)
-        lease.release()
-    return json.loads(out.read_text())['controller_step'][-steps:]
+    timings = feed_timed_node(steps, model=model, tmp=tmp, out=out,
+                              wrap_env=lambda env: _env(pythonpath_first, env))
+    return timings['controller_step'][-steps:]
 
 
 def _summary(durations_ns: list[int]) -> dict:

@@ -32,6 +32,7 @@ import signal
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -276,18 +277,20 @@ def flood(rate_hz: float = 500.0, n: int = 2000, sensor_qos: str = 'reliable') -
             'cpu_percent': cpu}
 
 
-def timed_callback(samples: int = SAMPLES_PER_RUN) -> dict:
-    """Time the callback of :mod:`bench.ecn_node_timed` run as a process, fed at 100 Hz.
+def feed_timed_node(samples: int, *, model: Path, tmp: Path, out: Path,
+                    wrap_env: Callable[[dict], dict] | None = None) -> dict:
+    """Run :mod:`bench.ecn_node_timed` (message mode, ``model``) as a process and feed it.
 
-    :returns: p50/p99 (us) of the whole joint_states callback and of its two parts.
+    ``samples`` gait samples are published at 100 Hz (stamps 10 ms apart) after discovery and a
+    handshake; the node writes its per-callback timings (ns) to ``out``, returned as read.
+    ``wrap_env`` edits the node's environment (the ROS one of a leased domain id); its log is
+    ``tmp/ecn_node_timed.log``.
     """
     import rclpy
     from exo_controller.core.features import JOINT_NAMES
     lease = DomainLease()
-    tmp = Path(tempfile.mkdtemp(prefix='bench_timed_'))
-    model = save_test_model(tmp / 'ecn_bench')
-    out = tmp / 'timings.json'
-    node = PythonNodeProcess('bench.ecn_node_timed', env=ros_env(lease.domain_id),
+    env = ros_env(lease.domain_id)
+    node = PythonNodeProcess('bench.ecn_node_timed', env=wrap_env(env) if wrap_env else env,
                              log_path=tmp / 'ecn_node_timed.log',
                              params={'model': str(model), 'trigger': 'message',
                                      'timings_out': str(out)},
@@ -312,7 +315,17 @@ def timed_callback(samples: int = SAMPLES_PER_RUN) -> dict:
         rclpy.try_shutdown()
         node.stop(signal.SIGINT)
         lease.release()
-    timings = json.loads(out.read_text())
+    return json.loads(out.read_text())
+
+
+def timed_callback(samples: int = SAMPLES_PER_RUN) -> dict:
+    """Time the callback of :mod:`bench.ecn_node_timed` run as a process, fed at 100 Hz.
+
+    :returns: p50/p99 (us) of the whole joint_states callback and of its two parts.
+    """
+    tmp = Path(tempfile.mkdtemp(prefix='bench_timed_'))
+    model = save_test_model(tmp / 'ecn_bench')
+    timings = feed_timed_node(samples, model=model, tmp=tmp, out=tmp / 'timings.json')
     result = {}
     for part, values in timings.items():
         s = latency_summary_us(values[-samples + WARMUP_SAMPLES:])
