@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 import sys
@@ -121,7 +120,8 @@ def run(args) -> int:
     """Run the walk; exit 0 when the summary was written (even if the human fell)."""
     from exo_sim.core.errors import ExoSimError
     from exo_sim.core.walk.runner import resolve_policy, WalkConfig
-    from exo_sim.core.walk.walk import records_arrays, run_walk
+    from exo_sim.core.walk.files import write_walk_files
+    from exo_sim.core.walk.walk import run_walk
     try:
         config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
                             mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
@@ -151,23 +151,7 @@ def run(args) -> int:
         print(f'exo-sim walk: cannot load ECN {args.ecn!r}: {err}', file=sys.stderr)
         return 2
     print('', file=sys.stderr)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / 'summary.json').write_text(json.dumps(result.summary, indent=2) + '\n')
-    arr = records_arrays(result.records)
-    with open(out / 'timeseries.csv', 'w', newline='') as f:
-        w = csv.writer(f)
-        names = ['hip_l', 'hip_r', 'knee_l', 'knee_r', 'ankle_l', 'ankle_r']
-        w.writerow(['time_s'] + [f'{n}_angle_rad' for n in names]
-                   + [f'{n}_velocity_rad_s' for n in names] + [f'{n}_bio_nm' for n in names]
-                   + [f'{n}_exo_nm' for n in names[:4]] + ['grf_l_n', 'grf_r_n'])
-        for i in range(len(arr['time_s'])):
-            w.writerow([f'{arr["time_s"][i]:.3f}']
-                       + [f'{v:.5f}' for v in arr['angle_rad'][i]]
-                       + [f'{v:.4f}' for v in arr['velocity_rad_s'][i]]
-                       + [f'{v:.3f}' for v in arr['bio_nm'][i]]
-                       + [f'{v:.3f}' for v in arr['exo_nm'][i]]
-                       + [f'{v:.1f}' for v in arr['grf_n'][i]])
+    out = write_walk_files(args.out, result)
     s = result.summary
     if args.bag:
         from exo_sim.core.walk.bag import write_walk_bag
