@@ -43,8 +43,8 @@ from exo_controller.core.mlp_folder import card_value, environment_versions, lay
     load_mlp_folder, MlpFolderSpec, require_equal, save_mlp_folder
 from exo_sim.core.errors import McnFileError
 from exo_sim.core.mcn.network import _reference_moments, fit_mcn, INPUT_NAMES, McnDataset, \
-    mcn_loss, moment_profiles, NumpyMcn, optimal_activations, SampleConfig, subset, \
-    tracking_metrics
+    mcn_loss, moment_profiles, NumpyMcn, optimal_activations, perturbed_state, SampleConfig, \
+    subset, tracking_metrics
 from exo_sim.core.sim.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MEDIAN_HEIGHT_M, \
     MEDIAN_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
 from exo_sim.core.sim.model_builder import LEG_JOINTS
@@ -92,14 +92,7 @@ def sample_myoleg_dataset(config: SampleConfig, mm: MyoLegModel, *,
             g = library.gait(key / 100.0, leg_m)
             gaits[key] = (g, moment_profiles(g))
         gait, prof = gaits[key]
-        phase = float(rng.uniform())
-        q, qd = gait.joint_targets(phase)
-        q = np.clip(q + rng.normal(0.0, config.angle_noise_rad, 6), lo, hi)
-        qd = qd * (1.0 + 0.1 * rng.normal(size=6)) + rng.normal(
-            0.0, config.velocity_noise_rad_s, 6)
-        m_ref = _reference_moments(prof, phase)
-        m_des = m_ref * (1.0 + 0.2 * rng.normal(size=6)) + rng.normal(
-            0.0, config.torque_noise_nm_kg, 6)
+        q, qd, m_ref, m_des = perturbed_state(rng, config, gait, prof, lo, hi)
         out.angles_rad[i], out.velocities_rad_s[i] = q, qd
         out.torque_ref_nm[i], out.torque_des_nm[i] = m_ref * mass, m_des * mass
         out.big_l[i], out.b[i] = mm.torque_map(q, qd, d)

@@ -214,6 +214,28 @@ def body_sizes(n_bodies: int) -> list[tuple[float, float]]:
              MIN_MASS_KG + t * (MAX_MASS_KG - MIN_MASS_KG)) for t in ts]
 
 
+def perturbed_state(rng: np.random.Generator, config: SampleConfig, gait,
+                    prof: dict[str, np.ndarray], lo: np.ndarray, hi: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Draw one training state of the MCN around a reference gait (6 leg joints each).
+
+    A uniform gait phase; the reference angles plus ``config.angle_noise_rad`` noise, clipped to
+    ``lo``..``hi`` rad; the reference velocities scaled by 1 + N(0, 0.1) plus
+    ``config.velocity_noise_rad_s`` noise; the reference moment at that phase (N*m/kg,
+    ``prof`` from :func:`moment_profiles`) and the desired moment, scaled by 1 + N(0, 0.2) plus
+    ``config.torque_noise_nm_kg`` noise. Returns (q rad, qd rad/s, m_ref, m_des N*m/kg).
+    """
+    phase = float(rng.uniform())
+    q, qd = gait.joint_targets(phase)
+    q = np.clip(q + rng.normal(0.0, config.angle_noise_rad, 6), lo, hi)
+    qd = qd * (1.0 + 0.1 * rng.normal(size=6)) + rng.normal(
+        0.0, config.velocity_noise_rad_s, 6)
+    m_ref = _reference_moments(prof, phase)
+    m_des = m_ref * (1.0 + 0.2 * rng.normal(size=6)) + rng.normal(
+        0.0, config.torque_noise_nm_kg, 6)
+    return q, qd, m_ref, m_des
+
+
 def sample_dataset(config: SampleConfig, *,
                    progress: Callable[[str], None] | None = None) -> McnDataset:
     """Draw states around the reference gait and compute their torque maps with MuJoCo."""
@@ -240,14 +262,7 @@ def sample_dataset(config: SampleConfig, *,
             g = library.gait(key[1] / 100.0, mm.body.leg_length_m)
             gaits[key] = (g, moment_profiles(g))
         gait, prof = gaits[key]
-        phase = float(rng.uniform())
-        q, qd = gait.joint_targets(phase)
-        q = np.clip(q + rng.normal(0.0, config.angle_noise_rad, 6), lo, hi)
-        qd = qd * (1.0 + 0.1 * rng.normal(size=6)) + rng.normal(
-            0.0, config.velocity_noise_rad_s, 6)
-        m_ref = _reference_moments(prof, phase)
-        m_des = m_ref * (1.0 + 0.2 * rng.normal(size=6)) + rng.normal(
-            0.0, config.torque_noise_nm_kg, 6)
+        q, qd, m_ref, m_des = perturbed_state(rng, config, gait, prof, lo, hi)
         mass = mm.body.mass_kg
         out.angles_rad[i], out.velocities_rad_s[i] = q, qd
         out.torque_ref_nm[i], out.torque_des_nm[i] = m_ref * mass, m_des * mass
