@@ -38,6 +38,7 @@ from stable_baselines3 import PPO
 import torch as th
 
 from exo_sim.core.errors import ConfigError
+from exo_sim.core.scale.normalize_replay import replay_vecnormalize
 
 
 def _merge(segments: list[dict]) -> dict:
@@ -49,6 +50,25 @@ def _merge(segments: list[dict]) -> dict:
     merged['infos'] = [[info for s in segments for info in s['infos'][t]]
                        for t in range(n_steps)]
     return merged
+
+
+def _fill_buffer(buffer, seg: dict, rewards: np.ndarray) -> None:
+    """Write a whole merged rollout into a stock RolloutBuffer (what ``n_steps`` adds do).
+
+    :param rewards: (n_steps, n_envs) the rewards to store (normalized, bootstrapped).
+    """
+    n_steps = seg['obs'].shape[0]
+    if n_steps != buffer.buffer_size or seg['obs'].shape[1] != buffer.n_envs:
+        raise ValueError(f'a rollout of {seg["obs"].shape[:2]} steps x environments does not '
+                         f'fit a buffer of {(buffer.buffer_size, buffer.n_envs)}')
+    buffer.observations[:] = seg['obs'].reshape(buffer.observations.shape)
+    buffer.actions[:] = seg['actions'].reshape(buffer.actions.shape)
+    buffer.rewards[:] = rewards
+    buffer.episode_starts[:] = seg['episode_starts']
+    buffer.values[:] = seg['values']
+    buffer.log_probs[:] = seg['log_probs']
+    buffer.pos = n_steps
+    buffer.full = True
 
 
 def _grouped_env(env) -> tuple[Any, Any]:
@@ -123,39 +143,36 @@ class RolloutPPO(PPO):
             venv.rollout_ready[k] = True
         seg = _merge([results[k] for k in range(len(venv.groups))])
 
-        new_obs = dones = None
+        n_envs = env.num_envs
+        if vecnorm is not None:
+            norm = replay_vecnormalize(vecnorm, seg['next_obs'], seg['rewards'], seg['dones'])
+            new_obs, rewards = norm['obs'], norm['rewards']
+        else:
+            norm = None
+            new_obs, rewards = seg['next_obs'], seg['rewards']
+        all_dones = seg['dones']
+        for t, i in zip(*np.nonzero(all_dones)):
+            info = seg['infos'][t][i]
+            if norm is not None and norm['obs_mean'] is not None and (
+                    'terminal_observation' in info):
+                info['terminal_observation'] = np.clip(
+                    (info['terminal_observation'] - norm['obs_mean'][t]) / norm['obs_std'][t],
+                    -vecnorm.clip_obs, vecnorm.clip_obs).astype(np.float32)
+        # the callbacks see the per-step locals of a lockstep rollout, in step order
         for t in range(n_rollout_steps):
-            raw_obs, raw_rewards = seg['next_obs'][t], seg['rewards'][t]
-            dones, infos = seg['dones'][t], seg['infos'][t]
+            dones, infos = all_dones[t], seg['infos'][t]
             if vecnorm is not None:
-                # VecNormalize.step_wait, replayed on the worker's raw step
-                vecnorm.old_obs, vecnorm.old_reward = raw_obs, raw_rewards
-                if vecnorm.training and vecnorm.norm_obs:
-                    vecnorm.obs_rms.update(raw_obs)
-                new_obs = vecnorm.normalize_obs(raw_obs)
-                if vecnorm.training:
-                    vecnorm._update_reward(raw_rewards)
-                rewards = vecnorm.normalize_reward(raw_rewards)
-                for idx, done in enumerate(dones):
-                    if done and 'terminal_observation' in infos[idx]:
-                        infos[idx]['terminal_observation'] = vecnorm.normalize_obs(
-                            infos[idx]['terminal_observation'])
-                vecnorm.returns[dones] = 0
-            else:
-                new_obs, rewards = raw_obs, raw_rewards.copy()
-            self.num_timesteps += env.num_envs
-            callback.update_locals({'new_obs': new_obs, 'rewards': rewards,
+                vecnorm.old_obs, vecnorm.old_reward = seg['next_obs'][t], seg['rewards'][t]
+            self.num_timesteps += n_envs
+            callback.update_locals({'new_obs': new_obs[t], 'rewards': rewards[t],
                                     'dones': dones, 'infos': infos,
                                     'actions': seg['actions'][t], 'n_steps': t})
             if not callback.on_step():
                 return False
             self._update_info_buffer(infos, dones)
-            # truncated episodes bootstrap with their terminal value (0 elsewhere)
-            rewards = rewards + self.gamma * seg['terminal_values'][t]
-            rollout_buffer.add(seg['obs'][t], seg['actions'][t], rewards,
-                               seg['episode_starts'][t], th.as_tensor(seg['values'][t]),
-                               th.as_tensor(seg['log_probs'][t]))
-        self._last_obs = new_obs
+        # truncated episodes bootstrap with their terminal value (0 elsewhere)
+        _fill_buffer(rollout_buffer, seg, rewards + self.gamma * seg['terminal_values'])
+        self._last_obs = new_obs[-1]
         self._last_episode_starts = dones
         values = th.as_tensor(seg['last_values'])
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
@@ -166,6 +183,6 @@ class RolloutPPO(PPO):
             'worker_wall_s': [round(results[k]['wall_s'], 3) for k in sorted(results)],
             'learner_wait_s': round(wait_s, 3),
             'learner_merge_cpu_s': round(time.process_time() - cpu0, 3)})
-        callback.update_locals({'new_obs': new_obs, 'dones': dones, 'values': values})
+        callback.update_locals({'new_obs': new_obs[-1], 'dones': dones, 'values': values})
         callback.on_rollout_end()
         return True
