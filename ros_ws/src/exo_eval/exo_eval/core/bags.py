@@ -28,11 +28,10 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any
+from functools import lru_cache
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import get_typestore, Stores
 import yaml
 
 from exo_controller.core.features import JOINT_NAMES, N_JOINTS, SAMPLE_PERIOD_NS, SAMPLE_RATE_HZ
@@ -41,6 +40,9 @@ from exo_eval.core.cdr_joint_state import decode_uniform, decode_uniform_array
 from exo_eval.core.errors import InputFileError, OutputExistsError
 from exo_eval.core.mcap_scan import scan_channels
 from exo_eval.core.trial import Trial
+
+if TYPE_CHECKING:
+    from rosbags.rosbag2 import Reader
 
 #: Topic of the joint kinematics (relative name, contract).
 JOINT_STATES_TOPIC = 'joint_states'
@@ -68,10 +70,16 @@ SIGNS = ('flexion-positive: hip and knee angles, velocities and moments are posi
 #: libyaml's loader when PyYAML has it (about 20x faster on metadata.yaml), else the Python one.
 _YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-_JointState = _TYPESTORE.types['sensor_msgs/msg/JointState']
-_Header = _TYPESTORE.types['std_msgs/msg/Header']
-_Time = _TYPESTORE.types['builtin_interfaces/msg/Time']
+
+@lru_cache(maxsize=1)
+def _typestore():
+    """Return rosbags' ROS 2 Jazzy type store, built on first use.
+
+    Only writing and the general reader need it; a plain trial bag is read without it (and
+    without importing rosbags, a noticeable share of a short command's start-up).
+    """
+    from rosbags.typesys import get_typestore, Stores
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def stamps_ns(time_s: np.ndarray) -> np.ndarray:
@@ -134,10 +142,13 @@ def _validate_for_writing(trial: Trial) -> None:
 def _joint_state(stamp_ns: int, position: np.ndarray, velocity: np.ndarray,
                  effort: np.ndarray) -> bytes:
     sec, nanosec = split_ns(stamp_ns)
-    msg = _JointState(header=_Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=''),
-                      name=list(JOINT_NAMES), position=position, velocity=velocity,
-                      effort=effort)
-    return bytes(_TYPESTORE.serialize_cdr(msg, JOINT_STATE_TYPE))
+    store = _typestore()
+    types = store.types
+    header = types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id='')
+    msg = types[JOINT_STATE_TYPE](header=header, name=list(JOINT_NAMES), position=position,
+                                  velocity=velocity, effort=effort)
+    return bytes(store.serialize_cdr(msg, JOINT_STATE_TYPE))
 
 
 def write_trial(trial: Trial, path: str | Path) -> Path:
@@ -165,13 +176,14 @@ def write_trial(trial: Trial, path: str | Path) -> Path:
         angle = np.ascontiguousarray(trial.angle_rad, dtype=np.float64)
         velocity = np.ascontiguousarray(trial.velocity_rad_s, dtype=np.float64)
         empty = np.zeros(0, dtype=np.float64)
+        from rosbags.rosbag2 import StoragePlugin, Writer
         writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
         writer.set_custom_data(CUSTOM_DATA_KEY, trial_metadata_json(trial))
         with writer:
             conn_js = writer.add_connection(JOINT_STATES_TOPIC, JOINT_STATE_TYPE,
-                                            typestore=_TYPESTORE)
+                                            typestore=_typestore())
             conn_mo = writer.add_connection(MOMENTS_TOPIC, JOINT_STATE_TYPE,
-                                            typestore=_TYPESTORE)
+                                            typestore=_typestore())
             for i, stamp in enumerate(stamps.tolist()):
                 writer.write(conn_js, stamp, _joint_state(stamp, angle[i], velocity[i], empty))
                 writer.write(conn_mo, stamp, _joint_state(stamp, empty, empty, moment[i]))
@@ -255,7 +267,7 @@ def _decode_topic(reader: Reader, path: Path, topic: str,
     rows: list[np.ndarray] = []
     velocities: list[np.ndarray] = []
     for raw in raws:
-        msg = _TYPESTORE.deserialize_cdr(raw, JOINT_STATE_TYPE)
+        msg = _typestore().deserialize_cdr(raw, JOINT_STATE_TYPE)
         if tuple(msg.name) != JOINT_NAMES:
             raise InputFileError(path, 'unexpected joint names', column=f'{topic}.name',
                                  expected=list(JOINT_NAMES), found=list(msg.name))
@@ -343,6 +355,7 @@ def _read_plain_mcap(path: Path, info: dict) -> tuple[np.ndarray, ...] | None:
 
 def _read_with_rosbags(path: Path) -> tuple[np.ndarray, ...]:
     """:func:`_read_plain_mcap`'s arrays through the rosbags reader (any bag it can read)."""
+    from rosbags.rosbag2 import Reader
     try:
         with Reader(path) as reader:
             js_stamps, kin = _decode_topic(reader, path, JOINT_STATES_TOPIC, 'position')

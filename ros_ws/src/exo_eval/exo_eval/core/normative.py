@@ -22,13 +22,16 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from exo_controller.core.features import SAMPLE_RATE_HZ
 from exo_eval.core.errors import InputFileError
 from exo_eval.core.trial import condition_label, Trial
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 GRAVITY_M_S2 = 9.81
 #: Leg length of the synthetic adult used for Froude scaling, m (typical adult
@@ -168,6 +171,8 @@ def periodic_spline(phase: np.ndarray, values: np.ndarray) -> CubicSpline:
     The 0 % and 100 % samples of the ensemble differ slightly; both are replaced by their
     mean so the curve closes.
     """
+    # imported here: scipy.interpolate is a large import that commands not fitting curves skip
+    from scipy.interpolate import CubicSpline
     y = np.array(values, dtype=float)
     y[0] = y[-1] = 0.5 * (y[0] + y[-1])
     return CubicSpline(phase, y, bc_type='periodic')
