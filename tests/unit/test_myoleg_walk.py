@@ -81,6 +81,42 @@ def test_video_gif_and_snapshots_are_written(tmp_path):
         assert np.asarray(strip).std() > 5.0  # a picture, not a blank frame
 
 
+@pytest.mark.skipif(not (MCN / 'model_card.json').is_file(), reason='no MyoLeg MCN')
+def test_video_mp4_is_h264_with_one_frame_per_four_control_steps(tmp_path):
+    _gl_or_skip()
+    imageio = pytest.importorskip('imageio.v2')
+    video = tmp_path / 'walk.mp4'
+    assert _run(['walk', '--human', 'myoleg', '--speed', '1.2', '--duration', '0.4',
+                 '--video', str(video), '--out', str(tmp_path / 'o')]) == 0
+    reader = imageio.get_reader(video, format='FFMPEG')
+    try:
+        meta = reader.get_meta_data()
+        frames = [f for f in reader]
+    finally:
+        reader.close()
+    assert meta['codec'] == 'h264' and meta['fps'] == pytest.approx(25.0)
+    assert len(frames) == 10 and frames[0].shape == (320, 320, 3)
+    assert np.std(frames[-1]) > 5.0  # a picture, not a blank frame
+    assert (tmp_path / 'walk_snapshots.png').is_file()
+
+
+def test_snapshots_span_one_stride(tmp_path):
+    from PIL import Image
+    from exo_sim.core.sim.myoleg_render import save_strip
+    frames = [np.full((4, 6, 3), i, np.uint8) for i in range(40)]
+    save_strip(frames[:29], tmp_path / 's.png')
+    strip = np.asarray(Image.open(tmp_path / 's.png'))
+    # 8 frames evenly over the first stride's 29: the first and the last of them
+    assert strip.shape == (4, 48, 3) and strip[0, 0, 0] == 0 and strip[0, -1, 0] == 28
+
+
+def test_an_unknown_video_type_is_refused_before_walking(tmp_path, capsys):
+    assert _run(['walk', '--human', 'myoleg', '--speed', '1.2', '--duration', '0.1',
+                 '--video', str(tmp_path / 'walk.avi'), '--out', str(tmp_path / 'o')]) == 2
+    assert '.mp4, .gif' in capsys.readouterr().err
+    assert not (tmp_path / 'o').exists()
+
+
 def test_an_unknown_gl_platform_is_a_clear_error(monkeypatch):
     from exo_sim.core.sim.myoleg_render import check_gl, RenderError
     monkeypatch.setenv('MUJOCO_GL', 'osmesa')

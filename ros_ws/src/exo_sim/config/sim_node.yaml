@@ -26,8 +26,9 @@ sim_node:
     # 'auto' (publish /clock when real_time_factor != 1), 'true' or 'false'. [one of 'auto',
     # 'true', 'false'] (read-only while running)
     publish_clock: auto
-    # Human policy folder ('' = models/human_policy; 'none' = reference PD only, falls in about
-    # 1 s). (read-only while running)
+    # Human policy folder ('' = models/human_policy, for human 'myoleg'
+    # models/human_policy_myoleg; 'none' = reference PD only, or the MyoLeg controller alone;
+    # falls in about 1 s). (read-only while running)
     policy: ""
     # Start again at the reference pose after a fall (else stop stepping). (read-only while
     # running)
@@ -39,8 +40,8 @@ sim_node:
     # speed_mps (false = unchanged). (read-only while running)
     speed_regulation: true
     # Human model: 'planar' (torque-driven, the trained policy) or 'myoleg' (myo-sim 80-muscle
-    # legs: reference-tracking controller and MCN, falls within about 1 s; policy unused). [one
-    # of 'planar', 'myoleg'] (read-only while running)
+    # legs: the trained MyoLeg policy on a reference-tracking controller, MCN; falls within
+    # about 2 s). [one of 'planar', 'myoleg'] (read-only while running)
     human: planar
     # MyoLeg MCN folder for human 'myoleg' ('' = models/mcn_myoleg). (read-only while running)
     mcn: ""

@@ -18,7 +18,8 @@ def add_parser(sub) -> None:
     p.add_argument('--height', type=float, default=MEDIAN_HEIGHT_M, help='body height, m')
     p.add_argument('--ecn', default=None, help='ECN model name under models/ or a folder')
     p.add_argument('--policy', default='', help="human policy folder (default "
-                   "models/human_policy; 'none' = reference PD only)")
+                   'models/human_policy, with --human myoleg models/human_policy_myoleg; '
+                   "'none' = reference PD only, for myoleg the controller alone)")
     p.add_argument('--delay', type=float, default=0.025, help='actuation delay, s')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--bag', action='store_true',
@@ -27,18 +28,21 @@ def add_parser(sub) -> None:
                    help='give the policy the commanded speed unchanged (no outer speed loop)')
     p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
                    help='human model: planar (torque-driven, trained policy; default) or '
-                   'myoleg (myo-sim 80-muscle legs, reference-tracking controller + MCN)')
+                   'myoleg (myo-sim 80-muscle legs: trained residual policy on a '
+                   'reference-tracking controller, MCN)')
     p.add_argument('--mcn', default=None,
                    help='MyoLeg MCN folder for --human myoleg (default models/mcn_myoleg)')
     p.add_argument('--video', default=None,
-                   help='--human myoleg: write an animated GIF of the walk (offscreen MuJoCo '
-                   'rendering, MUJOCO_GL=egl or osmesa) and <name>_snapshots.png')
+                   help='--human myoleg: write a video of the walk, .mp4 (H.264) or .gif '
+                   '(offscreen MuJoCo rendering, MUJOCO_GL=egl or osmesa), and '
+                   '<name>_snapshots.png (gait snapshots over one stride)')
     p.add_argument('--out', required=True, help='output folder')
     p.set_defaults(func=run)
     t = sub.add_parser('walk-table', help='walk every body x speed x slope, one row per walk')
     t.add_argument('--duration', type=float, default=30.0, help='simulated seconds per walk')
     t.add_argument('--policy', default='', help='human policy folder (default '
-                   'models/human_policy)')
+                   'models/human_policy, with --human myoleg models/human_policy_myoleg; '
+                   "'none' = reference PD only, for myoleg the controller alone)")
     t.add_argument('--ecn', default=None, help='ECN model in the loop (default none)')
     t.add_argument('--speeds', default='0.65,1.2,2.0', help='comma-separated, m/s')
     t.add_argument('--slopes', default='-10,-5,0,5,10',
@@ -46,8 +50,8 @@ def add_parser(sub) -> None:
     t.add_argument('--no-speed-regulation', action='store_true',
                    help='give the policy the commanded speed unchanged (no outer speed loop)')
     t.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
-                   help='human model, as exo-sim walk --human (myoleg: reference-tracking '
-                   'controller + MCN; --policy is not used)')
+                   help='human model, as exo-sim walk --human (myoleg: trained residual '
+                   'policy on a reference-tracking controller, MCN)')
     t.add_argument('--mcn', default=None,
                    help='MyoLeg MCN folder for --human myoleg (default models/mcn_myoleg)')
     t.add_argument('--out', required=True, help='output folder (table.json, table.md)')
@@ -62,7 +66,6 @@ def run_table(args) -> int:
     import time
     from exo_sim.cli_options import resolve_workers
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.walk.runner import resolve_policy
     from exo_sim.core.walk.table import run_walk_table, walk_table_markdown
     try:
         speeds = tuple(float(v) for v in args.speeds.split(','))
@@ -92,7 +95,7 @@ def run_table(args) -> int:
             return 2
     t0 = time.monotonic()
     try:
-        policy = resolve_policy(args.policy) if args.human == 'planar' else None
+        policy = _policy(args)
         rows = run_walk_table(args.duration, policy=policy, ecn=args.ecn, speeds=speeds,
                               slopes=slopes, speed_regulation=not args.no_speed_regulation,
                               progress=lambda line: print(line, flush=True), workers=workers,
@@ -105,6 +108,7 @@ def run_table(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / 'table.json').write_text(json.dumps({
         'duration_s': args.duration, 'policy': policy.card.get('path') if policy else None,
+        **({'human_controller': _controller(policy)} if args.human == 'myoleg' else {}),
         'ecn': args.ecn, 'speed_regulation': not args.no_speed_regulation,
         **({'human_model': 'myoleg', 'mcn': args.mcn} if args.human == 'myoleg' else {}),
         'workers': workers, 'ray_address': args.ray_address, 'wall_time_s': round(wall_s, 1),
@@ -116,17 +120,34 @@ def run_table(args) -> int:
     return 0
 
 
+def _policy(args):
+    """Return the policy of ``--policy`` for ``--human`` (None = reference PD / controller)."""
+    if args.human == 'myoleg':
+        from exo_sim.core.mcn.myoleg_policy import resolve_myoleg_policy
+        return resolve_myoleg_policy(args.policy)
+    from exo_sim.core.walk.runner import resolve_policy
+    return resolve_policy(args.policy)
+
+
+def _controller(policy) -> str:
+    from exo_sim.core.mcn.myoleg_policy import controller_description
+    return controller_description(policy)
+
+
 def run(args) -> int:
     """Run the walk; exit 0 when the summary was written (even if the human fell)."""
     from exo_sim.core.errors import ExoSimError
-    from exo_sim.core.walk.runner import resolve_policy, WalkConfig
+    from exo_sim.core.walk.runner import WalkConfig
     from exo_sim.core.walk.files import write_walk_files
     from exo_sim.core.walk.walk import run_walk
     try:
         config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
                             mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
                             speed_regulation=not args.no_speed_regulation)
-        policy = resolve_policy(args.policy) if args.human == 'planar' else None
+        policy = _policy(args)
+        if args.video:  # a file type it cannot write is refused before the walk
+            from exo_sim.core.sim.myoleg_render import check_video_path
+            check_video_path(args.video)
     except ExoSimError as err:
         print(f'exo-sim walk: {err}', file=sys.stderr)
         return 2
@@ -140,7 +161,7 @@ def run(args) -> int:
     from exo_controller.core.errors import ExoControllerError
     try:
         if args.human == 'myoleg':
-            result = _run_myoleg(config, args, progress)
+            result = _run_myoleg(config, args, policy, progress)
         else:
             result = run_walk(config, args.duration, policy=policy, ecn=args.ecn,
                               progress=progress)
@@ -166,8 +187,8 @@ def run(args) -> int:
     return 0
 
 
-def _run_myoleg(config, args, progress):
-    """Walk the MyoLeg human (reference-tracking controller, MCN); see core/mcn/myoleg_walk."""
+def _run_myoleg(config, args, policy, progress):
+    """Walk the MyoLeg human (policy on its controller, MCN); see core/mcn/myoleg_walk."""
     from exo_sim.core.errors import ExoSimError
     from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
     from exo_sim.core.mcn.myoleg_walk import run_myoleg_walk
@@ -175,16 +196,14 @@ def _run_myoleg(config, args, progress):
     if not folder.is_dir():
         raise ExoSimError(f'--human myoleg needs a MyoLeg MCN folder; {folder} does not exist '
                           '(give --mcn)')
-    print('exo-sim walk: MyoLeg human with a reference-tracking controller (no trained HCN '
-          'yet); it falls within about a second', file=sys.stderr)
+    print(f'exo-sim walk: MyoLeg human, {_controller(policy)}', file=sys.stderr)
     mcn = load_myoleg_mcn(folder)
     if not args.video:
-        return run_myoleg_walk(config, args.duration, mcn=mcn, ecn=args.ecn,
+        return run_myoleg_walk(config, args.duration, mcn=mcn, ecn=args.ecn, policy=policy,
                                progress=progress)
-    from exo_sim.core.sim.myoleg_render import FrameRecorder, save_animation, save_strip
-    video = Path(args.video)
-    if video.suffix.lower() != '.gif':
-        raise ExoSimError(f'--video {video}: the animation is written as .gif')
+    from exo_sim.core.sim.myoleg_render import check_video_path, FrameRecorder, \
+        save_animation, save_strip
+    video = check_video_path(args.video)
     frames: dict = {}
     every = 4  # 25 frames per simulated second at 100 Hz control
 
@@ -194,11 +213,14 @@ def _run_myoleg(config, args, progress):
         if int(round(runner.time_s / runner.config.control_dt_s)) % every == 0:
             frames['rec'].capture(runner.sim.data)
 
-    result = run_myoleg_walk(config, args.duration, mcn=mcn, ecn=args.ecn, progress=progress,
-                             after_step=capture)
+    result = run_myoleg_walk(config, args.duration, mcn=mcn, ecn=args.ecn, policy=policy,
+                             progress=progress, after_step=capture)
     rec = frames['rec']
     video.parent.mkdir(parents=True, exist_ok=True)
     save_animation(rec.frames, video, fps=1.0 / (every * config.control_dt_s))
-    save_strip(rec.frames, video.with_name(video.stem + '_snapshots.png'))
+    # the snapshots span one reference stride from the start (paper Fig. 2)
+    stride_s = float(result.summary['stride_period_reference_s'])
+    stride_frames = max(int(round(stride_s / (every * config.control_dt_s))), 1)
+    save_strip(rec.frames[:stride_frames + 1], video.with_name(video.stem + '_snapshots.png'))
     rec.close()
     return result

@@ -31,6 +31,7 @@ from exo_controller.core.problem_log import held_back_note, ProblemLog
 from exo_controller.core.stamps import set_stamp_ns
 from exo_controller.ros.parameters import declare_spec
 from exo_sim.core.errors import ExoSimError
+from exo_sim.core.mcn.myoleg_policy import controller_description
 from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.walk.node_io import (ExoCommandInput, parameter_error, SIM_NODE_SPEC,
                                        sim_node_config)
@@ -42,11 +43,15 @@ def _stamp(msg, t_ns: int) -> None:
 
 
 def _myoleg_runner(config):
-    """Return the MyoLeg human's runner (reference-tracking controller, MCN of ``config.mcn``)."""
+    """Return the MyoLeg human's runner (its policy and controller, the MCN of ``config.mcn``).
+
+    ``config.policy``: '' = the trained MyoLeg policy, 'none' = the controller alone.
+    """
     from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
+    from exo_sim.core.mcn.myoleg_policy import resolve_myoleg_policy
     from exo_sim.core.mcn.myoleg_walk import MyoLegRunner
     mcn = load_myoleg_mcn(config.mcn or default_myoleg_mcn_dir())
-    return MyoLegRunner(config.walk, mcn)
+    return MyoLegRunner(config.walk, mcn, policy=resolve_myoleg_policy(config.policy))
 
 
 class SimNode(Node):
@@ -79,8 +84,9 @@ class SimNode(Node):
             f'speed {self.config.walk.speed_mps} m/s, slope {self.config.walk.slope_deg} deg, '
             f'body {self.config.walk.mass_kg} kg / {self.config.walk.height_m} m, delay '
             f'{self.config.walk.actuation_delay_s} s, rtf {self.config.real_time_factor}, '
-            + (f'human myoleg ({self.runner.muscle_count} muscles, reference-tracking '
-               f"controller, MCN {self.runner.sim.mcn.card.get('path')})"
+            + (f'human myoleg ({self.runner.muscle_count} muscles, '
+               f'{controller_description(self.runner.policy)}, MCN '
+               f"{self.runner.sim.mcn.card.get('path')})"
                if self.config.human == 'myoleg' else
                f"policy {policy.card.get('path') if policy else 'none (reference PD only)'}"))
 

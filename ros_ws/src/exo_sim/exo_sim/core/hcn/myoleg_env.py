@@ -23,6 +23,9 @@ alone.
 |-------|------|------|
 | 0-5   | residual hip_l, hip_r, knee_l, knee_r, ankle_l, ankle_r / (0.5 N*m/kg x mass) | 1 |
 
+The layouts, the observation and the residual are defined once in
+:mod:`exo_sim.core.mcn.myoleg_policy` (the walks use the same).
+
 **Observation** (float32, 27):
 
 | index | name | unit |
@@ -75,26 +78,16 @@ import gymnasium as gym
 import numpy as np
 
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.hcn.env import body_from_size, CONTACT_THRESHOLD_N, TaskRanges
+from exo_sim.core.hcn.env import body_from_size, TaskRanges
 from exo_sim.core.hcn.reward import MYOLEG_REWARD_SPEC, RewardSpec
+from exo_sim.core.mcn.myoleg_policy import ACTION_NAMES, foot_contact, OBS_NAMES, \
+    policy_observation, RESIDUAL_NM_PER_KG, ResidualController
 from exo_sim.core.mcn.network import NumpyMcn
-from exo_sim.core.sim.model_builder import EXO_JOINTS, EXO_MAX_TORQUE_NM, gravity_vector, \
-    LEG_JOINTS
+from exo_sim.core.sim.model_builder import EXO_JOINTS, EXO_MAX_TORQUE_NM, gravity_vector
 from exo_sim.core.sim.myoleg import MyoLegOptions
 from exo_sim.core.sim.myoleg_control import ReferenceTrackingController, TrackingGains
 from exo_sim.core.sim.reference import ReferenceGait, ReferenceLibrary
 
-OBS_NAMES = (
-    'pelvis_height_rel_m', 'trunk_pitch_rad', 'pelvis_vx_mps', 'pelvis_vz_mps',
-    'trunk_pitch_rate_rad_s',
-    'hip_l_rad', 'hip_r_rad', 'knee_l_rad', 'knee_r_rad', 'ankle_l_rad', 'ankle_r_rad',
-    'hip_l_rad_s', 'hip_r_rad_s', 'knee_l_rad_s', 'knee_r_rad_s', 'ankle_l_rad_s',
-    'ankle_r_rad_s', 'phase_sin', 'phase_cos', 'speed_cmd_mps', 'slope_rad',
-    'contact_l', 'contact_r',
-    'exo_hip_l_nm_kg', 'exo_hip_r_nm_kg', 'exo_knee_l_nm_kg', 'exo_knee_r_nm_kg')
-ACTION_NAMES = LEG_JOINTS
-#: residual torque per unit action, N*m per kg body mass (hips, knees, ankles)
-RESIDUAL_NM_PER_KG = np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5])
 #: body size fraction resolution of the drawn bodies
 SIZE_STEP = 0.125
 ASSIST_MAX_FORCE_PER_KG = 3.0
@@ -122,20 +115,6 @@ class AssistanceRanges:
 
 
 NO_ASSISTANCE = AssistanceRanges(probability=0.0)
-
-
-class _ResidualController:
-    """The reference-tracking controller plus a residual torque held over a control step."""
-
-    def __init__(self, inner: ReferenceTrackingController) -> None:
-        self.inner = inner
-        self.residual_nm = np.zeros(6)
-
-    def torque_bias(self, *args, **kwargs) -> np.ndarray:
-        return self.inner.torque_bias(*args, **kwargs) + self.residual_nm
-
-    def desired_torque(self, bias_nm, angles_rad, velocities_rad_s) -> np.ndarray:
-        return self.inner.desired_torque(bias_nm, angles_rad, velocities_rad_s)
 
 
 def _default_mcn() -> NumpyMcn:
@@ -180,7 +159,7 @@ class MyoLegWalkEnv(gym.Env):
         self._sims: dict[tuple[float, float], Any] = {}
         self.sim = None
         self.gait: ReferenceGait | None = None
-        self.controller: _ResidualController | None = None
+        self.controller: ResidualController | None = None
         self.command_mps = 1.2
         self.slope_deg = 0.0
         self.stride_speed_mps = 1.2
@@ -244,7 +223,7 @@ class MyoLegWalkEnv(gym.Env):
         self.sim.model.opt.gravity[:] = gravity_vector(self.slope_deg)
         leg_length_m = 0.530 * height  # Winter's hip-to-sole fraction, as the MyoLeg walk
         self.gait = self.library.gait(self.command_mps, leg_length_m)
-        self.controller = _ResidualController(
+        self.controller = ResidualController(
             ReferenceTrackingController(self.gait, self.sim.body.mass_kg, self.gains))
         q, qd = self.gait.joint_targets(0.0)
         self.sim.reset_to(q, qd, speed_mps=self.command_mps)
@@ -281,7 +260,7 @@ class MyoLegWalkEnv(gym.Env):
         self._last = out
         self._exo_nm = out['exo_nm']
         self.steps += 1
-        self._contact = (out['grf_n'] > CONTACT_THRESHOLD_N).astype(float)
+        self._contact = foot_contact(out['grf_n'])
         (_, _, _), (vx, _, _) = sim.root_state()
         stride_fraction = sim.control_dt_s / self.gait.stride_period_s
         self.stride_speed_mps += stride_fraction * (vx - self.stride_speed_mps)
@@ -314,15 +293,8 @@ class MyoLegWalkEnv(gym.Env):
         frc[4] = np.clip(-m * (8.0 * pitch + 1.0 * wp), -lim_t, lim_t)
 
     def _observation(self) -> np.ndarray:
-        sim = self.sim
-        (_, _, pitch), (vx, vz, wp) = sim.root_state()
-        ph = 2 * math.pi * self.phase()
-        d = sim.data
-        return np.concatenate((
-            [sim.pelvis_height_m() - sim.standing_pelvis_z_m, pitch, vx, vz, wp],
-            d.qpos[sim.body.qadr], d.qvel[sim.body.dadr],
-            [math.sin(ph), math.cos(ph), self.command_mps, math.radians(self.slope_deg)],
-            self._contact, self._exo_nm / self.mass_kg)).astype(np.float32)
+        return policy_observation(self.sim, self.phase(), self.command_mps, self.slope_deg,
+                                  self._contact, self._exo_nm)
 
     def _reward(self, out: dict[str, np.ndarray]) -> tuple[float, dict[str, float]]:
         sim = self.sim

@@ -4,9 +4,12 @@ At every physics step (2 ms):
 
     tau_des = clip(tau_human - tau_exo, +/- BIO_LIMIT_PER_KG x mass)      (N*m, LEG_JOINTS)
 
-``tau_human`` is the desired biological torque of the human controller
-(:class:`~exo_sim.core.sim.myoleg_control.ReferenceTrackingController`, a reference-tracking
-controller, not a trained HCN), ``tau_exo`` the exo torque at hips and knees after the
+``tau_human`` is the desired biological torque of the human controller: the reference-tracking
+controller (:class:`~exo_sim.core.sim.myoleg_control.ReferenceTrackingController`) plus,
+with a trained MyoLeg policy (``models/human_policy_myoleg``, PPO in
+:mod:`exo_sim.core.hcn.myoleg_env`), the policy's residual torque, recomputed every control
+step from the observation of :func:`~exo_sim.core.mcn.myoleg_policy.policy_observation`
+exactly as in training; ``tau_exo`` the exo torque at hips and knees after the
 actuation delay (the exo motors are ideal +/-50 N*m motors), so the muscles are asked for the
 rest. The MyoLeg MCN (``models/mcn_myoleg``) maps ``(q, qd, tau_des)`` to 80 activations; with
 MuJoCo's activation dynamics on, the excitation is the one that moves each activation to the
@@ -19,7 +22,8 @@ has the interface of :class:`~exo_sim.core.walk.runner.SimRunner` that
 :func:`~exo_sim.core.walk.walk.drive_walk` and :func:`~exo_sim.core.walk.walk.walk_summary`
 use, so ``summary.json`` has the fields of ``exo-sim walk`` plus ``human_model`` ('myoleg'),
 ``muscle_count``, ``effort.activation_sq_mean`` (mean over the kept control steps of the sum
-over muscles of the squared activation) and ``muscle`` (tracking error per joint).
+over muscles of the squared activation), ``muscle`` (tracking error per joint), ``policy``
+(the MyoLeg policy's folder or null) and ``human_controller`` (which controller ran).
 
 A fall: pelvis below 0.6 x its standing height above the ground, or |pitch| > 1 rad.
 """
@@ -38,6 +42,9 @@ from exo_sim.core.mcn.walk import muscle_summary
 from exo_sim.core.sim.delay import DelayLine
 from exo_sim.core.sim.model_builder import BIO_LIMIT_PER_KG, EXO_JOINTS, EXO_MAX_TORQUE_NM, \
     joint_kind, LEG_JOINTS
+from exo_sim.core.hcn.policy import WalkPolicy
+from exo_sim.core.mcn.myoleg_policy import CONTROLLER_NAME, controller_description, \
+    foot_contact, policy_observation, RESIDUAL_NM_PER_KG, ResidualController
 from exo_sim.core.sim.muscles import ACTIVATION_TIME_CONSTANTS_S
 from exo_sim.core.sim.myoleg import MyoLegModel, MyoLegOptions
 from exo_sim.core.sim.myoleg_control import ReferenceTrackingController, TrackingGains
@@ -49,7 +56,6 @@ _EXO_IN_LEG = np.array([LEG_JOINTS.index(j) for j in EXO_JOINTS])
 FALL_HEIGHT_FRACTION = 0.6
 FALL_PITCH_RAD = 1.0
 HUMAN_MODEL = 'myoleg'
-CONTROLLER_NAME = 'reference-tracking PD + SIMBICON trunk balance and foot placement'
 
 
 @dataclass
@@ -151,7 +157,7 @@ class MyoLegHumanSim:
         return np.minimum(np.maximum(e, 0.0, out=e), 1.0, out=e)
 
     # ----- stepping
-    def step(self, controller: ReferenceTrackingController,
+    def step(self, controller: ReferenceTrackingController | ResidualController,
              exo_command_nm: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Advance one control step; return means over its physics steps.
 
@@ -216,16 +222,21 @@ class MyoLegHumanSim:
 
 
 class MyoLegRunner:
-    """Steps one MyoLeg walk with the interface of ``SimRunner`` used by ``drive_walk``."""
+    """Steps one MyoLeg walk with the interface of ``SimRunner`` used by ``drive_walk``.
+
+    :param policy: trained MyoLeg policy (:func:`~exo_sim.core.mcn.myoleg_policy.
+        resolve_myoleg_policy`) whose residual is added to the controller's torque every
+        control step; None = the controller alone.
+    """
 
     joint_names = LEG_JOINTS
     exo_joint_names = EXO_JOINTS
 
-    def __init__(self, config: WalkConfig, mcn: NumpyMcn, *,
+    def __init__(self, config: WalkConfig, mcn: NumpyMcn, *, policy: WalkPolicy | None = None,
                  gains: TrackingGains = TrackingGains(), sagittal: bool = True,
                  activation_dynamics: bool = True, compensate_activation: bool = True) -> None:
         self.config = config
-        self.policy = None
+        self.policy = policy
         self.sim = MyoLegHumanSim(
             MyoLegOptions(height_m=config.height_m, mass_kg=config.mass_kg,
                           slope_deg=config.slope_deg, physics_dt_s=config.physics_dt_s,
@@ -235,9 +246,12 @@ class MyoLegRunner:
         leg_length_m = 0.530 * config.height_m  # Winter's hip-to-sole fraction of height
         #: reference gait of the commanded speed (summaries compare with it)
         self.command_gait = ReferenceLibrary().gait(config.speed_mps, leg_length_m)
-        self.controller = ReferenceTrackingController(self.command_gait,
-                                                      self.sim.body.mass_kg, gains)
+        self.controller = ResidualController(ReferenceTrackingController(
+            self.command_gait, self.sim.body.mass_kg, gains))
         self._exo_cmd = np.zeros(len(EXO_JOINTS))
+        # the policy's observation of the last control step's contacts and exo torque
+        self._contact = np.zeros(2)
+        self._exo_nm = np.zeros(len(EXO_JOINTS))
         self.fell = False
         #: called with the runner after every control step (e.g. to render frames)
         self.after_step: Callable[['MyoLegRunner'], None] | None = None
@@ -248,6 +262,8 @@ class MyoLegRunner:
         q, qd = self.command_gait.joint_targets(0.0)
         self.sim.reset_to(q, qd, speed_mps=self.config.speed_mps)
         self.controller.reset()
+        self._contact = np.zeros(2)
+        self._exo_nm = np.zeros(len(EXO_JOINTS))
         self.fell = False
 
     @property
@@ -275,8 +291,16 @@ class MyoLegRunner:
         return self.sim.body.joint_angles(d), self.sim.body.joint_velocities(d)
 
     def step(self) -> MyoLegStepRecord:
-        """Advance one control step."""
+        """Advance one control step; the policy's residual is computed first, from the state."""
+        if self.policy is not None:
+            cfg = self.config
+            obs = policy_observation(self.sim, self.controller.phase(self.sim.time_s),
+                                     cfg.speed_mps, cfg.slope_deg, self._contact, self._exo_nm)
+            self.controller.residual_nm = RESIDUAL_NM_PER_KG * self.body_mass_kg \
+                * self.policy(obs)
         out = self.sim.step(self.controller, self._exo_cmd)
+        self._contact = foot_contact(out['grf_n'])
+        self._exo_nm = out['exo_nm']
         self.fell = self.sim.fallen()
         (x, _, _), (vx, _, _) = self.sim.root_state()
         q, qd = self.joint_state()
@@ -314,7 +338,8 @@ class MyoLegWalkResult:
 
 
 def run_myoleg_walk(config: WalkConfig, duration_s: float, *, mcn: NumpyMcn,
-                    ecn: str | None = None, gains: TrackingGains = TrackingGains(),
+                    ecn: str | None = None, policy: WalkPolicy | None = None,
+                    gains: TrackingGains = TrackingGains(),
                     compensate_activation: bool = True,
                     progress: Callable[[float, float], None] | None = None,
                     after_step: Callable[[MyoLegRunner], None] | None = None
@@ -322,23 +347,24 @@ def run_myoleg_walk(config: WalkConfig, duration_s: float, *, mcn: NumpyMcn,
     """Walk the MyoLeg human for ``duration_s`` simulated seconds or until it falls.
 
     :param ecn: ECN model name or folder in the loop (as ``exo-sim walk``); None = exo off.
+    :param policy: trained MyoLeg policy (residual on the controller); None = controller alone.
     :param after_step: called with the runner after every control step (frames).
     :returns: ``exo-sim walk``'s summary fields plus ``human_model``, ``muscle_count``,
         ``effort``, ``muscle`` (tracking per joint, activations), ``human_controller``.
     """
     from exo_sim.core.walk.summary import WARMUP_S
     from exo_sim.core.walk.walk import drive_walk, walk_summary
-    runner = MyoLegRunner(config, mcn, gains=gains,
+    runner = MyoLegRunner(config, mcn, policy=policy, gains=gains,
                           compensate_activation=compensate_activation)
     runner.after_step = after_step
     records, wall, ecn_info = drive_walk(runner, duration_s, ecn=ecn, progress=progress)
-    summary = walk_summary(runner, records, wall, duration_s=duration_s, policy=None,
+    summary = walk_summary(runner, records, wall, duration_s=duration_s, policy=policy,
                            ecn_info=ecn_info, extra={
                                'human_model': HUMAN_MODEL,
                                'muscle_count': runner.muscle_count,
                                'effort': effort_summary(records, WARMUP_S),
                                'model': 'MyoLeg (myo-sim myolegs, sagittal pelvis), MCN',
-                               'human_controller': CONTROLLER_NAME,
+                               'human_controller': controller_description(policy),
                                'mcn': mcn.card.get('path'),
                                'activation_dynamics': runner.sim.options.activation_dynamics,
                                'activation_compensation': compensate_activation})

@@ -1,10 +1,12 @@
-"""Offscreen pictures of a MyoLeg walk: an animated GIF and a strip of gait snapshots.
+"""Offscreen pictures of a MyoLeg walk: a video (MP4 or GIF) and a strip of gait snapshots.
 
 MuJoCo renders offscreen through the OpenGL platform named by ``MUJOCO_GL`` (``egl`` when
 unset, or ``osmesa``); here Mesa's EGL (``libegl1`` / ``libegl-mesa0`` of Debian) works
 without a display. Frames come from a camera that tracks the root body
-from the person's left side. Files are written with Pillow (GIF, PNG); no video encoder is
-needed. Without a working GL platform :func:`check_gl` raises :class:`RenderError` naming
+from the person's left side. Videos: ``.mp4`` is H.264 (yuv420p, plays in browsers and
+players) through imageio's FFMPEG plugin with the ffmpeg binary that the ``imageio-ffmpeg``
+wheel ships (no system ffmpeg needed); ``.gif`` and the PNG snapshots are written with
+Pillow. Without a working GL platform :func:`check_gl` raises :class:`RenderError` naming
 the platform tried and what to install.
 """
 
@@ -94,18 +96,51 @@ class FrameRecorder:
         self._ctx.free()
 
 
-def save_animation(frames: list[np.ndarray], path: str | os.PathLike, fps: float) -> Path:
-    """Write frames as an animated GIF (``.gif``), ``fps`` frames per second of the file."""
-    from PIL import Image
+#: video file types :func:`save_animation` writes
+VIDEO_SUFFIXES = ('.mp4', '.gif')
+
+
+def check_video_path(path: str | os.PathLike) -> Path:
+    """Return ``path`` as a Path if its type is one of :data:`VIDEO_SUFFIXES`.
+
+    :raises RenderError: another suffix (checked before a walk is simulated).
+    """
     path = Path(path)
-    if path.suffix.lower() != '.gif':
-        raise RenderError(f'{path}: the walk animation is written as .gif (Pillow); no video '
-                          'encoder is installed here')
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise RenderError(f'{path}: the walk video is written as one of '
+                          f"{', '.join(VIDEO_SUFFIXES)}, got {path.suffix or 'no suffix'!r}")
+    return path
+
+
+def save_animation(frames: list[np.ndarray], path: str | os.PathLike, fps: float) -> Path:
+    """Write frames (H, W, 3) uint8 as a video, ``fps`` frames per second of the file.
+
+    ``.mp4``: H.264, yuv420p (frame sides rounded up to a multiple of 16 by the encoder);
+    ``.gif``: Pillow, looping.
+
+    :raises RenderError: unknown suffix, no frames, or the MP4 encoder missing.
+    """
+    path = check_video_path(path)
     if not frames:
         raise RenderError(f'{path}: no frames to write')
+    if path.suffix.lower() == '.mp4':
+        return _save_mp4(frames, path, fps)
+    from PIL import Image
     images = [Image.fromarray(f) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:],
                    duration=int(round(1000.0 / fps)), loop=0)
+    return path
+
+
+def _save_mp4(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401 (the plugin's ffmpeg binary)
+    except ImportError as err:
+        raise RenderError(f'{path}: writing .mp4 needs imageio and imageio-ffmpeg '
+                          f'(requirements.txt; {err}); .gif needs only Pillow') from err
+    imageio.mimwrite(path, frames, format='FFMPEG', fps=fps, codec='libx264',
+                     pixelformat='yuv420p', macro_block_size=16)
     return path
 
 
@@ -120,4 +155,5 @@ def save_strip(frames: list[np.ndarray], path: str | os.PathLike, count: int = 8
     return Path(path)
 
 
-__all__ = ['FrameRecorder', 'RenderError', 'check_gl', 'save_animation', 'save_strip']
+__all__ = ['FrameRecorder', 'RenderError', 'VIDEO_SUFFIXES', 'check_gl', 'check_video_path',
+           'save_animation', 'save_strip']

@@ -58,8 +58,9 @@ SIM_NODE_SPEC = NodeSpec('sim_node', 'exo_sim', (
     ParamSpec('publish_clock', 'auto', "'auto' (publish /clock when real_time_factor != 1), "
                                        "'true' or 'false'.",
               choices=('auto', 'true', 'false')),
-    ParamSpec('policy', '', "Human policy folder ('' = models/human_policy; 'none' = reference "
-                            'PD only, falls in about 1 s).'),
+    ParamSpec('policy', '', "Human policy folder ('' = models/human_policy, for human "
+                            "'myoleg' models/human_policy_myoleg; 'none' = reference PD only, "
+                            'or the MyoLeg controller alone; falls in about 1 s).'),
     ParamSpec('reset_on_fall', True, 'Start again at the reference pose after a fall (else '
                                      'stop stepping).'),
     ParamSpec('command_watchdog_s', 0.1, 'A torque command older than this (sim time) is '
@@ -70,8 +71,9 @@ SIM_NODE_SPEC = NodeSpec('sim_node', 'exo_sim', (
                                         'adjusted so that the mean speed follows speed_mps '
                                         '(false = unchanged).'),
     ParamSpec('human', 'planar', "Human model: 'planar' (torque-driven, the trained policy) or "
-                                 "'myoleg' (myo-sim 80-muscle legs: reference-tracking "
-                                 'controller and MCN, falls within about 1 s; policy unused).',
+                                 "'myoleg' (myo-sim 80-muscle legs: the trained MyoLeg "
+                                 'policy on a reference-tracking controller, MCN; falls '
+                                 'within about 2 s).',
               choices=HUMAN_MODELS),
     ParamSpec('mcn', '', "MyoLeg MCN folder for human 'myoleg' ('' = models/mcn_myoleg)."),
 ))
@@ -88,7 +90,8 @@ class SimNodeConfig:
 
     :param walk: task, body, delay, seed. :param real_time_factor: sim seconds per wall second
         (> 0). :param publish_clock: publish /clock with the simulated time.
-    :param policy: human policy folder ('' = models/human_policy, 'none' = reference PD only).
+    :param policy: human policy folder ('' = models/human_policy, for human 'myoleg'
+        models/human_policy_myoleg; 'none' = reference PD only or the MyoLeg controller).
     :param reset_on_fall: start again at the reference pose when the human falls.
     :param command_watchdog_s: age (sim time) after which a torque command is dropped.
     :param human: human model, one of :data:`HUMAN_MODELS`.

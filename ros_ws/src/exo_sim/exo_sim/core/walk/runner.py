@@ -102,12 +102,15 @@ def speed_input_range_mps(policy: WalkPolicy | None) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def default_policy_dir() -> Path | None:
-    """models/human_policy of the repository, if present (EXO_REPO_ROOT or above this file)."""
+def default_policy_dir(name: str = DEFAULT_POLICY_NAME) -> Path | None:
+    """models/<name> of the repository, if present (EXO_REPO_ROOT or above this file).
+
+    :param name: the policy folder under models/ (default the planar human's).
+    """
     roots = [Path(os.environ['EXO_REPO_ROOT'])] if os.environ.get('EXO_REPO_ROOT') else []
     roots += list(Path(__file__).resolve().parents)
     for root in roots:
-        cand = root / 'models' / DEFAULT_POLICY_NAME
+        cand = root / 'models' / name
         if (cand / 'policy_card.json').is_file():
             return cand
     return None

@@ -27,9 +27,10 @@ class TableWalk:
     """One walk of the walk table.
 
     Body name, height m, mass kg, speed m/s, slope deg, simulated duration s, human policy
-    (None = reference PD only), ECN model name or folder (None = exo off), human model
-    ('planar' or 'myoleg': the MyoLeg human with its reference-tracking controller and the
-    MCN folder ``mcn``, None = models/mcn_myoleg; ``policy`` is not used there).
+    (None = reference PD only; for 'myoleg' a MyoLeg policy, None = its controller alone),
+    ECN model name or folder (None = exo off), human model ('planar' or 'myoleg': the MyoLeg
+    human, its policy's residual on the reference-tracking controller, and the MCN folder
+    ``mcn``, None = models/mcn_myoleg).
     """
 
     body: str
@@ -67,7 +68,8 @@ def walk_table_row(walk: TableWalk) -> dict:
         from exo_sim.core.mcn.myoleg_mcn import default_myoleg_mcn_dir, load_myoleg_mcn
         from exo_sim.core.mcn.myoleg_walk import HUMAN_MODEL, run_myoleg_walk
         mcn = load_myoleg_mcn(walk.mcn or default_myoleg_mcn_dir())
-        s = run_myoleg_walk(cfg, walk.duration_s, mcn=mcn, ecn=walk.ecn).summary
+        s = run_myoleg_walk(cfg, walk.duration_s, mcn=mcn, ecn=walk.ecn,
+                            policy=walk.policy).summary
         extra = {'human_model': HUMAN_MODEL,
                  'effort_activation_sq_mean': s['effort']['activation_sq_mean']}
     else:
@@ -100,8 +102,8 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
     same whatever runs them, except ``real_time_factor`` (wall time). ``progress`` gets one
     line per walk as it finishes. An ECN folder given by a relative path is resolved here, so
     that workers elsewhere find it. ``human`` 'myoleg' walks the MyoLeg human
-    (:func:`~exo_sim.core.mcn.myoleg_walk.run_myoleg_walk`, MCN folder ``mcn``); its rows
-    add ``human_model`` and ``effort_activation_sq_mean``.
+    (:func:`~exo_sim.core.mcn.myoleg_walk.run_myoleg_walk` with ``policy`` a MyoLeg policy or
+    None, MCN folder ``mcn``); its rows add ``human_model`` and ``effort_activation_sq_mean``.
 
     Row keys: body, height_m, mass_kg, speed_mps, slope_deg, fell, time_walked_s,
     mean_speed_mps, speed_error_fraction, real_time_factor, hip_r / knee_r moment and angle
