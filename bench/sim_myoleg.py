@@ -3,7 +3,9 @@
 :func:`exo_sim.core.mcn.myoleg_walk.run_myoleg_walk` (what ``exo-sim walk --human myoleg``
 runs): myo-sim's 80-muscle ``myolegs`` with the sagittal pelvis, 500 Hz physics, MuJoCo
 activation dynamics on, the reference-tracking human controller and the MyoLeg MCN
-(``models/mcn_myoleg``) at every physics step, 100 Hz control. One process, one thread
+(``models/mcn_myoleg``) at every physics step, the trained MyoLeg policy
+(``models/human_policy_myoleg``, its residual once per control step; the controller alone
+when the folder is absent), 100 Hz control. One process, one thread
 (``torch`` is not used in the loop). The walk restarts after a fall until ``WALK_S`` simulated
 seconds are done; ``sim_myoleg_real_time_factor`` = simulated time / wall time, median over
 repeats (model building is not timed). On a shared machine the wall figure depends on the
@@ -27,13 +29,16 @@ MCN_DIR = REPO_ROOT / 'models' / 'mcn_myoleg'
 def _require():
     try:
         from exo_sim.core.mcn.myoleg_mcn import load_myoleg_mcn
+        from exo_sim.core.mcn.myoleg_policy import controller_description, \
+            resolve_myoleg_policy
         from exo_sim.core.mcn.myoleg_walk import MyoLegRunner
         from exo_sim.core.walk.runner import WalkConfig
     except ImportError as exc:
         raise Skip(f'exo_sim MyoLeg walk not available: {exc}') from exc
     if not (MCN_DIR / 'model_card.json').is_file():
         raise Skip(f'no MyoLeg MCN ({MCN_DIR}/model_card.json missing)')
-    return load_myoleg_mcn, MyoLegRunner, WalkConfig
+    return load_myoleg_mcn, MyoLegRunner, WalkConfig, resolve_myoleg_policy, \
+        controller_description
 
 
 def _rtf(runner, total_s: float) -> tuple[float, float, int]:
@@ -58,9 +63,10 @@ def _rtf(runner, total_s: float) -> tuple[float, float, int]:
 
 def run(repeats: int = REPEATS, walk_s: float = WALK_S) -> dict:
     """Time MyoLeg walks; returns ``sim_myoleg_real_time_factor`` and details."""
-    load_myoleg_mcn, MyoLegRunner, WalkConfig = _require()
+    load_myoleg_mcn, MyoLegRunner, WalkConfig, resolve_policy, describe = _require()
     t0 = time.perf_counter()
-    runner = MyoLegRunner(WalkConfig(speed_mps=1.2), load_myoleg_mcn(MCN_DIR))
+    policy = resolve_policy('')
+    runner = MyoLegRunner(WalkConfig(speed_mps=1.2), load_myoleg_mcn(MCN_DIR), policy=policy)
     build_s = time.perf_counter() - t0
     runs, cpu_runs, falls = [], [], []
     for _ in range(repeats):
@@ -76,7 +82,7 @@ def run(repeats: int = REPEATS, walk_s: float = WALK_S) -> dict:
         'cpu_real_time_factor': round(median(cpu_runs), 2),
         'cpu_runs': [round(x, 2) for x in cpu_runs],
         'muscles': runner.muscle_count, 'build_s': round(build_s, 2),
-        'human_controller': 'reference-tracking (no trained HCN)', 'mcn': str(MCN_DIR)}}
+        'human_controller': describe(policy), 'mcn': str(MCN_DIR)}}
 
 
 if __name__ == '__main__':
