@@ -33,11 +33,12 @@ def test_bad_rollout_modes_are_named():
         TrainConfig(out_dir='unused', rollout='async')
 
 
-def test_a_segment_is_what_stepping_its_actions_gives():
+@pytest.mark.parametrize('form', ['numpy', 'torch'])
+def test_a_segment_is_what_stepping_its_actions_gives(form):
     """Observations, rewards, dones, values and log-probs of a worker segment are consistent."""
     import torch as th
     from stable_baselines3.common.vec_env import DummyVecEnv
-    from exo_sim.core.scale.segment import collect_segment
+    from exo_sim.core.scale.segment import collect_segment, numpy_policy
     group = EnvGroup([_ENV, _ENV])
     group.reset([11, 12], [{}, {}])
     obs_space, action_space = group.spaces()
@@ -47,11 +48,16 @@ def test_a_segment_is_what_stepping_its_actions_gives():
                                                                           obs_space.shape),
              'epsilon': 1e-8, 'clip_obs': 10.0}
     n_steps = 40
-    seg = collect_segment(group, {
-        'weights': {k: v.numpy() for k, v in policy.state_dict().items()},
-        'obs_stats': stats, 'n_steps': n_steps,
-        'spec': {'policy_class': type(policy), 'observation_space': obs_space,
-                 'action_space': action_space, 'policy_kwargs': _NET, 'seed': 5}})
+    spec = {'observation_space': obs_space, 'action_space': action_space, 'seed': 5}
+    if form == 'numpy':
+        arrays = numpy_policy(policy)
+        assert arrays is not None
+        form_request = {'numpy_policy': arrays}
+    else:
+        spec.update(policy_class=type(policy), policy_kwargs=_NET)
+        form_request = {'weights': {k: v.numpy() for k, v in policy.state_dict().items()}}
+    seg = collect_segment(group, {**form_request, 'obs_stats': stats, 'n_steps': n_steps,
+                                  'spec': spec})
     assert seg['obs'].shape == (n_steps, 2, *obs_space.shape)
     assert seg['dones'].any(), 'the 15-step episodes must end inside the segment'
 
@@ -91,6 +97,35 @@ def test_a_segment_is_what_stepping_its_actions_gives():
                                atol=1e-5)
     np.testing.assert_allclose(log_probs.numpy(), seg['log_probs'].reshape(-1), atol=1e-4)
     group.close()
+
+
+def test_a_numpy_form_worker_never_imports_torch():
+    """The worker side of an MLP policy runs without torch (seconds of start-up per worker)."""
+    import subprocess
+    import sys
+    from exo_sim.core.scale.segment import numpy_policy
+    group = EnvGroup([_ENV])
+    obs_space, action_space = group.spaces()
+    group.close()
+    import pickle
+    request = pickle.dumps({'numpy_policy': numpy_policy(_policy(obs_space, action_space)),
+                            'obs_stats': None, 'n_steps': 5,
+                            'spec': {'observation_space': obs_space,
+                                     'action_space': action_space, 'seed': 1}})
+    code = (
+        'import pickle, sys\n'
+        'from functools import partial\n'
+        'from exo_sim.core.hcn.env import ExoWalkEnv, TaskRanges\n'
+        'from exo_sim.core.scale.env_group import EnvGroup\n'
+        'group = EnvGroup([partial(ExoWalkEnv, TaskRanges(speed_mps=(1.0, 1.2)))])\n'
+        'group.reset([0], [{}])\n'
+        'seg = group.collect_rollout(pickle.loads(sys.stdin.buffer.read()))\n'
+        'assert seg["obs"].shape[0] == 5\n'
+        'print("torch" in sys.modules)\n')
+    done = subprocess.run([sys.executable, '-c', code], input=request, capture_output=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr.decode()
+    assert done.stdout.decode().strip() == 'False'
 
 
 def test_rollout_ppo_needs_grouped_environments():

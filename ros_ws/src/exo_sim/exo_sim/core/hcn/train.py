@@ -261,7 +261,10 @@ def read_train_state(state_path: Path) -> dict:
 
 
 def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
-    """Run (or resume) training; returns a summary dict (also written to train_state.json).
+    """Run (or resume) training; returns a summary dict.
+
+    The summary: ``steps``, ``wall_s``, ``last_checkpoint``, ``policy``, and with
+    ``rollout='worker'`` ``rollout_timings`` (RolloutPPO's, one dict per rollout of this job).
 
     :raises ConfigError: a resume whose ``train_state.json`` is unreadable or names files
         outside the run folder (:func:`read_train_state`).
@@ -418,6 +421,9 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
     wall = time.time() - t0
     summary = {'steps': int(model.num_timesteps), 'wall_s': round(wall, 1),
                'last_checkpoint': str(last), 'policy': str(out / 'policy_latest')}
+    if getattr(model, 'rollout_timings', None):
+        # rollout-level collection: CPU/wall per rollout of workers, merge and update
+        summary['rollout_timings'] = model.rollout_timings
     print(f'train-hcn: {summary["steps"]} steps in {wall:.0f} s, policy -> '
           f'{summary["policy"]}', flush=True)
     return summary

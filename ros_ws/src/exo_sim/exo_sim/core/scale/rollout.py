@@ -39,6 +39,7 @@ import torch as th
 
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.normalize_replay import replay_vecnormalize
+from exo_sim.core.scale.segment import numpy_policy
 
 
 def _merge(segments: list[dict]) -> dict:
@@ -91,8 +92,10 @@ class RolloutPPO(PPO):
 
     The training env must be a GroupedVecEnv, optionally wrapped in one VecNormalize.
     ``rollout_timings`` gets one dict per rollout: ``worker_cpu_s`` and ``worker_wall_s`` (per
-    worker), ``learner_wait_s`` (learner wall time waiting for the segments) and
-    ``learner_merge_cpu_s`` (its CPU time merging them into the buffer), all in s.
+    worker), ``learner_wait_s`` (learner wall time waiting for the segments),
+    ``learner_merge_cpu_s`` (its CPU time merging them into the buffer, callbacks included),
+    and ``learner_update_cpu_s`` / ``learner_update_wall_s`` (the PPO update on that rollout,
+    while the workers wait), all in s.
     """
 
     rollout_timings: list[dict]
@@ -100,20 +103,36 @@ class RolloutPPO(PPO):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), 'rollout_timings']
 
+    def train(self) -> None:
+        """Run the stock PPO update, timed into the newest ``rollout_timings`` entry."""
+        cpu0, wall0 = time.process_time(), time.monotonic()
+        super().train()
+        timings = getattr(self, 'rollout_timings', None)
+        if timings:
+            timings[-1]['learner_update_cpu_s'] = round(time.process_time() - cpu0, 3)
+            timings[-1]['learner_update_wall_s'] = round(time.monotonic() - wall0, 3)
+
     def _rollout_request(self, venv, vecnorm) -> dict:
-        weights = {k: v.detach().cpu().numpy() for k, v in self.policy.state_dict().items()}
+        arrays = numpy_policy(self.policy)
+        policy = ({'numpy_policy': arrays} if arrays is not None else
+                  {'weights': {k: v.detach().cpu().numpy()
+                               for k, v in self.policy.state_dict().items()}})
         stats = None
         if vecnorm is not None and vecnorm.norm_obs:
             stats = {'mean': vecnorm.obs_rms.mean.copy(), 'var': vecnorm.obs_rms.var.copy(),
                      'epsilon': vecnorm.epsilon, 'clip_obs': vecnorm.clip_obs}
-        return {'weights': weights, 'obs_stats': stats, 'n_steps': self.n_steps}
+        return {**policy, 'obs_stats': stats, 'n_steps': self.n_steps}
 
-    def _spec(self, group_start: int) -> dict:
+    def _spec(self, group_start: int, *, torch_copy: bool) -> dict:
         seed = int(np.random.SeedSequence(
             [self.seed or 0, group_start, int(self.num_timesteps)]).generate_state(1)[0])
-        return {'policy_class': type(self.policy), 'observation_space':
-                self.observation_space, 'action_space': self.action_space,
-                'policy_kwargs': self.policy_kwargs, 'seed': seed}
+        spec = {'observation_space': self.observation_space, 'action_space': self.action_space,
+                'seed': seed}
+        if torch_copy:
+            # unpickling these imports torch in the worker: only for a policy without a
+            # numpy form
+            spec.update(policy_class=type(self.policy), policy_kwargs=self.policy_kwargs)
+        return spec
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         """Collect ``n_rollout_steps`` per environment in the workers (module doc)."""
@@ -133,7 +152,7 @@ class RolloutPPO(PPO):
         for k, group in enumerate(venv.groups):
             req = dict(request)
             if not venv.rollout_ready[k]:
-                req['spec'] = self._spec(group.start)
+                req['spec'] = self._spec(group.start, torch_copy='weights' in request)
             calls[k] = ('collect_rollout', req)
         wait0 = time.monotonic()
         results = venv._gather(calls)

@@ -1,10 +1,11 @@
 """The worker side of rollout-level PPO collection: one worker's whole rollout segment.
 
 :func:`collect_segment` runs in a worker (:class:`~exo_sim.core.scale.env_group.EnvGroup`): with
-a copy of the learner's policy (run in numpy for stable-baselines3's MLP Gaussian policies,
-actions sampled from the worker's own generator) and the observation statistics frozen at the
-start of the rollout, it steps the group's environments ``n_steps`` times and returns the
-segment. The learner side is :mod:`exo_sim.core.scale.rollout`.
+a copy of the learner's policy (stable-baselines3's MLP Gaussian policies as numpy arrays, run
+without importing torch, actions sampled from the worker's own generator; other policies as a
+torch copy) and the observation statistics frozen at the start of the rollout, it steps the
+group's environments ``n_steps`` times and returns the segment. The learner side is
+:mod:`exo_sim.core.scale.rollout`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import torch as th
 
 
 def _zero_schedule(_progress: float) -> float:
@@ -37,6 +37,7 @@ class _TorchActor:
         self.policy = policy
 
     def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        import torch as th
         from stable_baselines3.common.utils import obs_as_tensor
         with th.no_grad():
             actions, values, log_probs = self.policy(obs_as_tensor(obs, self.policy.device))
@@ -44,6 +45,7 @@ class _TorchActor:
                 log_probs.cpu().numpy().reshape(-1))
 
     def values(self, obs: np.ndarray) -> np.ndarray:
+        import torch as th
         with th.no_grad():
             return self.policy.predict_values(
                 self.policy.obs_to_tensor(obs)[0]).cpu().numpy().reshape(-1)
@@ -54,20 +56,19 @@ class _NumpyActor:
 
     A forward pass of the 128x128 policy on a few observations costs about 1 ms in torch
     (per-call overhead), paid once per step in every worker; numpy's costs a fraction of it.
+    The learner converts its policy (:func:`numpy_policy`), so a worker that runs this form
+    never imports torch.
 
-    :param policy: an ActorCriticPolicy that :meth:`supports` accepts, weights loaded.
+    :param arrays: :func:`numpy_policy` of the learner's policy.
     :param rng: the generator of the action noise (kept across rollouts).
     """
 
-    def __init__(self, policy, rng: np.random.Generator) -> None:
+    def __init__(self, arrays: dict, rng: np.random.Generator) -> None:
         self.rng = rng
-        self.obs_dim = policy.observation_space.shape[0]
-        ext = policy.mlp_extractor
-        self.pi = self._layers(ext.policy_net)
-        self.vf = self._layers(ext.value_net)
-        self.action = self._linear(policy.action_net)
-        self.value = self._linear(policy.value_net)
-        self.std = np.exp(policy.log_std.detach().cpu().numpy().astype(np.float32))
+        self.obs_dim = int(arrays['obs_dim'])
+        self.pi, self.vf = arrays['pi'], arrays['vf']
+        self.action, self.value = arrays['action'], arrays['value']
+        self.std = np.exp(np.asarray(arrays['log_std'], dtype=np.float32))
         self.log_norm = (np.log(self.std) + np.float32(0.5 * np.log(2 * np.pi))).sum()
 
     @staticmethod
@@ -76,6 +77,7 @@ class _NumpyActor:
 
     @classmethod
     def _layers(cls, seq) -> list:
+        import torch as th
         out = []
         for m in seq:
             if isinstance(m, th.nn.Linear):
@@ -128,15 +130,50 @@ class _NumpyActor:
         return (self._run(self.vf, x) @ self.value[0] + self.value[1]).reshape(-1)
 
 
+def numpy_policy(policy) -> dict | None:
+    """Return the arrays of ``policy`` that :class:`_NumpyActor` runs (learner side), or None.
+
+    :returns: ``pi`` and ``vf`` (the MLP layers: ('linear', W (in, out), b) / ('tanh',) /
+        ('relu',)), ``action`` and ``value`` (W, b of the heads), ``log_std``, ``obs_dim``;
+        None for a policy without a numpy form (:meth:`_NumpyActor.supports`).
+    """
+    if not _NumpyActor.supports(policy):
+        return None
+    ext = policy.mlp_extractor
+    return {'pi': _NumpyActor._layers(ext.policy_net), 'vf': _NumpyActor._layers(ext.value_net),
+            'action': _NumpyActor._linear(policy.action_net),
+            'value': _NumpyActor._linear(policy.value_net),
+            'log_std': policy.log_std.detach().cpu().numpy().astype(np.float32),
+            'obs_dim': policy.observation_space.shape[0]}
+
+
+def _torch_policy(group, spec: dict, weights: dict):
+    """Return the worker's torch copy of the learner's policy (built on the first request)."""
+    import torch as th
+    state = group.rollout_state
+    if state.get('policy') is None:
+        th.set_num_threads(1)
+        policy = spec['policy_class'](spec['observation_space'], spec['action_space'],
+                                      _zero_schedule, **spec['policy_kwargs'])
+        policy.set_training_mode(False)
+        th.manual_seed(state['seed'])
+        state['policy'] = policy
+    # a copy: arrays from Ray's object store are read-only
+    state['policy'].load_state_dict({k: th.tensor(v) for k, v in weights.items()})
+    return state['policy']
+
+
 def collect_segment(group, request: dict) -> dict:
     """Run ``request['n_steps']`` steps of every environment of ``group`` (worker side).
 
     :param group: the worker's :class:`~exo_sim.core.scale.env_group.EnvGroup`, reset at least
         once (the segment continues from its newest observations).
-    :param request: ``weights`` (policy state dict, name -> numpy array), ``obs_stats`` (None,
-        or ``mean``, ``var``, ``epsilon``, ``clip_obs``), ``n_steps``, and in the first
-        request a worker gets, ``spec`` (``policy_class``, ``observation_space``,
-        ``action_space``, ``policy_kwargs``, ``seed``).
+    :param request: the policy, as ``numpy_policy`` (:func:`numpy_policy`: the worker runs it
+        without torch) or else ``weights`` (policy state dict, name -> numpy array, for a
+        torch copy); ``obs_stats`` (None, or ``mean``, ``var``, ``epsilon``, ``clip_obs``),
+        ``n_steps``, and in the first request a worker gets, ``spec`` (``seed``,
+        ``observation_space``, ``action_space``; for a torch copy also ``policy_class`` and
+        ``policy_kwargs``).
     :returns: arrays with leading shape (n_steps, environments of the group): ``obs``
         (normalized, what the policy saw), ``actions`` (unclipped), ``values``, ``log_probs``,
         ``rewards`` (raw), ``episode_starts``, ``dones``, ``next_obs`` (raw), ``terminal_values``
@@ -148,25 +185,21 @@ def collect_segment(group, request: dict) -> dict:
     cpu0, wall0 = time.process_time(), time.monotonic()
     spec = request.get('spec')
     if spec is not None:
-        th.set_num_threads(1)
-        policy = spec['policy_class'](spec['observation_space'], spec['action_space'],
-                                      _zero_schedule, **spec['policy_kwargs'])
-        policy.set_training_mode(False)
         generator_seed = int(spec['seed'])
-        group.rollout_state = {'policy': policy, 'rng': np.random.default_rng(generator_seed)}
-        th.manual_seed(generator_seed)
+        group.rollout_state = {'spec': spec, 'seed': generator_seed, 'policy': None,
+                               'rng': np.random.default_rng(generator_seed)}
     if group.rollout_state is None:
         raise RuntimeError('collect_rollout: the first request to a worker must carry the '
                            'policy spec, got none')
     if group.last_obs is None:
         raise RuntimeError('collect_rollout: the environments were never reset')
-    policy = group.rollout_state['policy']
-    # a copy: arrays from Ray's object store are read-only
-    policy.load_state_dict({k: th.tensor(v) for k, v in request['weights'].items()})
-    actor = (_NumpyActor(policy, group.rollout_state['rng']) if _NumpyActor.supports(policy)
-             else _TorchActor(policy))
-    space = policy.action_space
-    obs_space = policy.observation_space
+    state = group.rollout_state
+    if request.get('numpy_policy') is not None:
+        actor = _NumpyActor(request['numpy_policy'], state['rng'])
+    else:
+        actor = _TorchActor(_torch_policy(group, state['spec'], request['weights']))
+    space = state['spec']['action_space']
+    obs_space = state['spec']['observation_space']
     normalize = _normalizer(request['obs_stats'])
     n_steps, n_envs = int(request['n_steps']), len(group.envs)
     obs_shape, act_shape = obs_space.shape, space.shape
