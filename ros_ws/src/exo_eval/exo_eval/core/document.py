@@ -21,6 +21,7 @@ identical document.
 from __future__ import annotations
 
 import json
+from json.encoder import encode_basestring_ascii
 import math
 from collections import defaultdict
 
@@ -55,6 +56,16 @@ def clean_number(value: float | int | None) -> float | int | None:
 
 def clean(obj):
     """Recursively apply :func:`clean_number` to every number of a JSON-like structure."""
+    kind = type(obj)
+    # exact-type fast paths for what documents are made of; everything else as before
+    if kind is float:
+        return round(obj, DECIMALS) + 0.0 if math.isfinite(obj) else None
+    if kind is dict:
+        return {str(k): clean(v) for k, v in obj.items()}
+    if kind is list:
+        return [clean(v) for v in obj]
+    if kind is str:
+        return obj
     if isinstance(obj, dict):
         return {str(k): clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -191,5 +202,71 @@ def dumps_document(document: dict) -> str:
     """Serialize a metrics document deterministically (indent 1, trailing newline).
 
     Keys keep their insertion order (the contract's reading order); NaN is refused.
+    The text equals ``json.dumps(document, indent=1, allow_nan=False)`` and a newline. The
+    standard library's indenting encoder is pure Python and generic, so the usual shapes (str
+    keys; str, int, float, bool, None, list, tuple and dict values) are written here in one
+    recursive pass with the same separators and number formats (about half the time on a
+    paper-sized document); anything else (another key type, a non-finite float, an unknown
+    object) goes to ``json.dumps`` itself, which writes it or raises as it always did.
     """
-    return json.dumps(document, indent=1, allow_nan=False) + '\n'
+    parts: list[str] = []
+    try:
+        _encode(document, parts, '\n')
+    except _NotPlain:
+        return json.dumps(document, indent=1, allow_nan=False) + '\n'
+    parts.append('\n')
+    return ''.join(parts)
+
+
+class _NotPlain(Exception):
+    """A value :func:`_encode` leaves to ``json.dumps``."""
+
+
+def _encode(obj, out: list[str], newline: str) -> None:
+    """Append the indent-1 JSON of ``obj`` to ``out``; ``newline`` starts its own line.
+
+    Type tests in the order of ``json.encoder`` (so bool before int, float subclasses as
+    floats); floats as ``float.__repr__``, ints as ``int.__repr__``, strings ASCII-escaped.
+    """
+    if type(obj) is float or isinstance(obj, float):
+        if not math.isfinite(obj):
+            raise _NotPlain
+        out.append(float.__repr__(obj))
+    elif isinstance(obj, str):
+        out.append(encode_basestring_ascii(obj))
+    elif obj is None:
+        out.append('null')
+    elif obj is True:
+        out.append('true')
+    elif obj is False:
+        out.append('false')
+    elif isinstance(obj, int):
+        out.append(int.__repr__(obj))
+    elif isinstance(obj, (list, tuple)):
+        if not obj:
+            out.append('[]')
+            return
+        inner = newline + ' '
+        out.append('[')
+        separator = inner
+        for item in obj:
+            out.append(separator)
+            _encode(item, out, inner)
+            separator = ',' + inner
+        out.append(newline + ']')
+    elif isinstance(obj, dict):
+        if not obj:
+            out.append('{}')
+            return
+        inner = newline + ' '
+        out.append('{')
+        separator = inner
+        for key, value in obj.items():
+            if not isinstance(key, str):
+                raise _NotPlain
+            out.append(separator + encode_basestring_ascii(key) + ': ')
+            _encode(value, out, inner)
+            separator = ',' + inner
+        out.append(newline + '}')
+    else:
+        raise _NotPlain
