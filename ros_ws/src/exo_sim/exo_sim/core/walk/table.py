@@ -70,8 +70,11 @@ def walk_table_row(walk: TableWalk) -> dict:
         mcn = load_myoleg_mcn(walk.mcn or default_myoleg_mcn_dir())
         s = run_myoleg_walk(cfg, walk.duration_s, mcn=mcn, ecn=walk.ecn,
                             policy=walk.policy).summary
+        moments = s['moments']
         extra = {'human_model': HUMAN_MODEL,
-                 'effort_activation_sq_mean': s['effort']['activation_sq_mean']}
+                 'effort_activation_sq_mean': s['effort']['activation_sq_mean'],
+                 'hip_r_bio_rms_nm': moments.get('hip_r', {}).get('bio_rms_nm'),
+                 'knee_r_bio_rms_nm': moments.get('knee_r', {}).get('bio_rms_nm')}
     else:
         s = run_walk(cfg, walk.duration_s, policy=walk.policy, ecn=walk.ecn).summary
     return {**extra, 'body': walk.body, 'height_m': walk.height_m, 'mass_kg': walk.mass_kg,
@@ -103,7 +106,9 @@ def run_walk_table(duration_s: float, *, policy: WalkPolicy | None, ecn: str | N
     line per walk as it finishes. An ECN folder given by a relative path is resolved here, so
     that workers elsewhere find it. ``human`` 'myoleg' walks the MyoLeg human
     (:func:`~exo_sim.core.mcn.myoleg_walk.run_myoleg_walk` with ``policy`` a MyoLeg policy or
-    None, MCN folder ``mcn``); its rows add ``human_model`` and ``effort_activation_sq_mean``.
+    None, MCN folder ``mcn``); its rows add ``human_model``, ``effort_activation_sq_mean``
+    and the right hip's and knee's biological moment RMS (``hip_r_bio_rms_nm``,
+    ``knee_r_bio_rms_nm``, N*m, over the walk's kept steps).
 
     Row keys: body, height_m, mass_kg, speed_mps, slope_deg, fell, time_walked_s,
     mean_speed_mps, speed_error_fraction, real_time_factor, hip_r / knee_r moment and angle
