@@ -1,5 +1,6 @@
-"""Scale-out through Ray: a local two-node cluster (one CPU each) runs a smoke PPO training
-and a walk table; a walk table survives losing a node mid-job (its walk is retried).
+"""Scale-out through Ray: a local two-node cluster (one CPU each) runs smoke PPO trainings
+(lockstep and rollout-level) and a walk table; a walk table survives losing a node mid-job
+(its walk is retried).
 """
 
 from __future__ import annotations
@@ -68,6 +69,18 @@ def test_smoke_training_through_the_cluster_matches_one_process(cluster, tmp_pat
     assert card['training']['config']['workers'] == 2  # the cluster's CPUs
     assert ((ray_run / 'policy_latest' / 'policy.safetensors').read_bytes()
             == (local_run / 'policy_latest' / 'policy.safetensors').read_bytes())
+
+
+def test_rollout_level_training_through_the_cluster_matches_two_processes(cluster, tmp_path):
+    """Ray actors collect the same segments as worker processes: same seed, same 2 workers."""
+    runs = {}
+    for name, where in (('ray', ['--ray-address', cluster.address]), ('local', [])):
+        proc = _exo_sim(['train-hcn', '--smoke', '--rollout', 'worker', '--workers', '2',
+                         *where, '--out', str(tmp_path / name)], cluster.env)
+        out = _finish(proc, 180)
+        assert proc.returncode == 0, out
+        runs[name] = (tmp_path / name / 'policy_latest' / 'policy.safetensors').read_bytes()
+    assert runs['ray'] == runs['local']
 
 
 def test_walk_table_finishes_when_a_node_dies_mid_walk(cluster, tmp_path):
