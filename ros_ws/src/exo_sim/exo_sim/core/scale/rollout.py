@@ -3,22 +3,24 @@
 The lockstep path (:class:`~exo_sim.core.scale.vec_env.GroupedVecEnv` under stock PPO) sends
 one message per worker per environment step and runs policy inference and VecNormalize in the
 learner between steps. Here, once per rollout, the learner sends every worker the current
-policy weights and the observation-normalization statistics; the worker runs ``n_steps`` steps
-of its environments on its own (:func:`~exo_sim.core.scale.segment.collect_segment`: a copy of
-the policy, run in numpy for stable-baselines3's MLP Gaussian policies, actions sampled from
-the worker's own generator) and sends back the segment: the normalized observations the policy
-saw, actions, values, log-probabilities, raw rewards and observations, episode starts, dones,
-infos, and the values of truncated episodes' terminal observations. :class:`RolloutPPO` (a
-stable-baselines3 PPO whose ``collect_rollouts`` is replaced; the update is stock) merges the
-segments into the RolloutBuffer.
+policy (numpy arrays for stable-baselines3's MLP Gaussian policies, else the weights) and the
+observation-normalization statistics; the worker runs ``n_steps`` steps of its environments on
+its own (:func:`~exo_sim.core.scale.segment.collect_segment`: a copy of the policy, actions
+sampled from the worker's own generator) and sends back the segment: the normalized
+observations the policy saw, actions, values, log-probabilities, raw rewards and observations,
+episode starts, dones, infos, and the values of truncated episodes' terminal observations.
+:class:`RolloutPPO` (a stable-baselines3 PPO whose ``collect_rollouts`` is replaced; the update
+is stock) merges the segments into the RolloutBuffer with array operations (no per-step Python
+work but the callbacks').
 
 What differs from the lockstep path (docs/scaling.md):
 
-- Observations are normalized with the statistics frozen at the start of the rollout; the
-  learner updates the running statistics after the rollout with the raw observations, step by
-  step in step order, so they end where lockstep would have left them for the same data.
-- Reward normalization is the lockstep one exactly: the learner replays VecNormalize's
-  running-return update on the raw rewards step by step after the rollout.
+- Observations are normalized with the statistics frozen at the start of the rollout; after
+  the rollout the learner computes the running statistics after every step from the raw
+  observations (:mod:`~exo_sim.core.scale.normalize_replay`), so they end where lockstep would
+  have left them for the same data (to float rounding).
+- Reward normalization is the lockstep one: each step's reward is normalized with the
+  running-return statistics including that step, computed the same way after the rollout.
 - Truncated episodes bootstrap with the value of their terminal observation computed in the
   worker (frozen statistics) instead of with the learner's running statistics.
 - The action noise comes from one generator per worker (seeded from the PPO seed, the
