@@ -94,7 +94,7 @@ BENCHMARKS = {
     'offline': (_offline, ('offline_samples_per_s', 'paper_study_s')),
     'sim': (_sim, ('sim_real_time_factor',)),
     'sim_myoleg': (_sim_myoleg, ('sim_myoleg_real_time_factor',)),
-    'training': (_training, ('training_steps_per_s',)),
+    'training': (_training, ('training_steps_per_s', 'training_steps_per_s_myoleg')),
 }
 
 
@@ -195,6 +195,8 @@ def markdown(results: dict) -> str:
     lat = results.get('node_latency') or {}
     tim = results.get('timer') or {}
     train = results.get('training_steps_per_s') or {}
+    train_myo = results.get('training_steps_per_s_myoleg') or {}
+    myo_sim = results.get('sim_myoleg_detail') or {}
     step = results.get('controller_step_us') or {}
     skipped = {**results.get('skipped', {}), **results.get('failed', {})}
 
@@ -272,10 +274,20 @@ def markdown(results: dict) -> str:
          _fmt(results.get('sim_real_time_factor'), 'x'), '>= 10x',
          note('sim_real_time_factor', 'ECN in the loop'), _mmm(_runs(sim.get('runs')), 'x', 1),
          _load_cell(_measured_load(results, 'sim'))),
+        ('MyoLeg simulation (80 muscles, policy + MCN), real-time factor',
+         _fmt(results.get('sim_myoleg_real_time_factor'), 'x'), '>= 5x',
+         note('sim_myoleg_real_time_factor', _sim_myoleg_note(results)),
+         _mmm(_runs(myo_sim.get('runs')), 'x', 1),
+         _load_cell(_measured_load(results, 'sim_myoleg'))),
         ('PPO training, 1 / 2 worker processes',
          f"{_fmt(train.get('workers_1'), '', 0)} / {_fmt(train.get('workers_2'), '', 0)} "
          'env steps/s', 'ratio >= 1.7', note('training_steps_per_s', _training_note(results)),
          _training_runs(results), _load_cell(_training_loads(results))),
+        ('PPO training, MyoLeg human, 1 / 2 worker processes',
+         f"{_fmt(train_myo.get('workers_1'), '', 0)} / "
+         f"{_fmt(train_myo.get('workers_2'), '', 0)} env steps/s", '',
+         note('training_steps_per_s_myoleg', _training_myoleg_note(results)),
+         _training_runs(results, 'myoleg'), _load_cell(_training_loads(results, 'myoleg'))),
     ]
     lines = ['| figure | value | target | notes | runs: min / median / max | load avg (1 min) |',
              '|---|---|---|---|---|---|']
@@ -396,8 +408,14 @@ def _measured_load(results: dict, name: str):
     return ((results.get('measured') or {}).get(name) or {}).get('load_average_1m')
 
 
-def _training_runs(results: dict) -> str:
-    runs = (results.get('training_detail') or {}).get('runs') or {}
+def _training_section(results: dict, human: str) -> dict:
+    """``training_detail`` (planar) or its ``myoleg`` part."""
+    detail = results.get('training_detail') or {}
+    return detail if human == 'planar' else (detail.get(human) or {})
+
+
+def _training_runs(results: dict, human: str = 'planar') -> str:
+    runs = _training_section(results, human).get('runs') or {}
     parts = []
     for key in sorted(runs):
         spread = _runs([r.get('steps_per_s') for r in runs[key]])
@@ -406,8 +424,8 @@ def _training_runs(results: dict) -> str:
     return '; '.join(parts)
 
 
-def _training_loads(results: dict) -> list:
-    runs = (results.get('training_detail') or {}).get('runs') or {}
+def _training_loads(results: dict, human: str = 'planar') -> list:
+    runs = _training_section(results, human).get('runs') or {}
     return [v for rs in runs.values() for r in rs for v in r.get('load_average_1m', [])]
 
 
@@ -425,9 +443,29 @@ def _training_note(results: dict) -> str:
         return ''
     loads = [v for runs in (detail.get('runs') or {}).values() for r in runs
              for v in r.get('load_average_1m', [])]
-    return (f"ratio {detail.get('ratio_workers_2_to_1')}; collection + update, planar human, "
+    return (f"ratio {detail.get('ratio_workers_2_to_1')} ({detail.get('workers_2_rollout')} "
+            f"collection with 2 workers / the serial lockstep learner; same mode with 1 worker: "
+            f"{detail.get('ratio_same_mode')}); collection + update, planar human, "
             f"{detail.get('n_envs')} envs; load average {min(loads, default=0)}-"
             f"{max(loads, default=0)} during the runs")
+
+
+def _training_myoleg_note(results: dict) -> str:
+    detail = _training_section(results, 'myoleg')
+    if not detail:
+        return ''
+    return (f"ratio {detail.get('ratio_workers_2_to_1')}; rollout-level collection in both, "
+            f"{detail.get('timed_rollouts')} timed rollouts per run")
+
+
+def _sim_myoleg_note(results: dict) -> str:
+    detail = results.get('sim_myoleg_detail') or {}
+    if not detail:
+        return ''
+    falls = detail.get('falls_per_run') or []
+    return (f"{detail.get('muscles')} muscles, {detail.get('walk_s')} s walks, "
+            f"{detail.get('cpu_real_time_factor')}x per CPU second; "
+            f"{detail.get('human_controller')}; falls per run {falls}")
 
 
 def _replay_note(results: dict) -> str:
@@ -459,7 +497,8 @@ def summary_line(results: dict, names: list[str], wall_s: float) -> str:
              f"offline {_fmt(results.get('offline_samples_per_s'), '/s')}",
              f"sim {_fmt(results.get('sim_real_time_factor'), 'x')}",
              f"training w1/w2 {_fmt(train.get('workers_1'), '', 0)}/"
-             f"{_fmt(train.get('workers_2'), '', 0)}"]
+             f"{_fmt(train.get('workers_2'), '', 0)}",
+             f"myoleg sim {_fmt(results.get('sim_myoleg_real_time_factor'), 'x')}"]
     return (f"bench: {len(names)} benchmark(s) in {wall_s:.0f} s: {', '.join(parts)}; "
             f"{len(results.get('skipped', {}))} skipped, {len(results.get('failed', {}))} failed"
             f' -> {RESULTS_JSON.relative_to(REPO_ROOT)}, {RESULTS_MD.relative_to(REPO_ROOT)}')
