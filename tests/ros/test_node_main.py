@@ -13,6 +13,7 @@ import pytest
 from exo_controller.ros.node_main import executor_kind, EXECUTOR_ENV, run_node
 
 CHILD = r'''
+import os
 import sys
 from rclpy.node import Node
 from exo_controller.ros.node_main import run_node
@@ -31,7 +32,8 @@ def at_exit(node, ended_by):
     print(f'at_exit {ended_by} after {node.ticks} ticks', flush=True)
     return 0
 
-sys.exit(run_node('ticker', Ticker, (ValueError,), at_exit=at_exit))
+done = (lambda node: False) if os.environ.get('WITH_DONE') else None
+sys.exit(run_node('ticker', Ticker, (ValueError,), at_exit=at_exit, done=done))
 '''
 
 
@@ -87,10 +89,13 @@ def test_bad_executor_choice_exits_2(ros_domain, monkeypatch, capfd):
     assert 'counter: cannot start: EXO_ROS_EXECUTOR: expected one of' in capfd.readouterr().err
 
 
+@pytest.mark.parametrize('with_done', [False, True])
 @pytest.mark.parametrize('kind', ['events', 'single'])
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signals_end_the_spin_with_at_exit_and_code_0(ros_domain, kind, sig):
+def test_signals_end_the_spin_with_at_exit_and_code_0(ros_domain, kind, sig, with_done):
     env = dict(os.environ, **{EXECUTOR_ENV: kind})
+    if with_done:  # a done condition that never comes true: its check timer must not hold on
+        env['WITH_DONE'] = '1'
     proc = subprocess.Popen([sys.executable, '-c', CHILD], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
@@ -103,3 +108,16 @@ def test_signals_end_the_spin_with_at_exit_and_code_0(ros_domain, kind, sig):
             proc.kill()
     assert proc.returncode == 0, out
     assert 'at_exit SIGINT' in out or 'at_exit shutdown (SIGTERM or SIGINT)' in out, out
+
+
+def test_events_spin_with_done_needs_the_node(ros_domain):
+    import rclpy
+    from exo_controller.ros.node_main import make_executor, spin_node
+    rclpy.init()
+    try:
+        executor = make_executor('events')
+        with pytest.raises(ValueError, match='needs the node'):
+            spin_node(executor, lambda: True)
+        executor.shutdown()
+    finally:
+        rclpy.try_shutdown()

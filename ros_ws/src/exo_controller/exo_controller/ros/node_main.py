@@ -5,12 +5,16 @@ evaluator_node, recorder_node). exo_sim and exo_eval depend on exo_controller.
 
 Executor: rclpy's ``EventsExecutor`` by default. It waits on middleware events instead of
 rebuilding a wait set for every callback, which about halves a subscription -> publish round
-trip on this kind of machine. Its ``spin()`` never returns to Python, so neither SIGINT nor
-SIGTERM could end it; :func:`spin_node` therefore drives it in slices of
-:data:`SPIN_SLICE_S` (``spin_until_future_complete`` with a timeout), which run every callback
-in between and hand control back to Python often enough for the signals. Set
-``EXO_ROS_EXECUTOR=single`` in the environment to run a node on the ``SingleThreadedExecutor``
-instead (for comparisons, or where the events executor misbehaves).
+trip on this kind of machine. Its ``spin()`` and a ``spin_until_future_complete`` without a
+timeout run no callbacks in this build (they busy-wait holding the GIL), so :func:`spin_node`
+calls ``spin_until_future_complete`` with a long finite timeout (:data:`EVENTS_SPIN_S`): one
+call spins for the node's whole life. rclpy's own signal handling ends that call at once
+(SIGINT raises KeyboardInterrupt, SIGTERM ExternalShutdownException); a node's own end
+(``done``) is checked by a timer every :data:`DONE_CHECK_S`, which completes the future the
+spin waits on. The spin is not cut into short slices: re-entering the executor every 0.1 s
+cost a dropped or late timer tick now and then. Set ``EXO_ROS_EXECUTOR=single`` in the
+environment to run a node on the ``SingleThreadedExecutor`` instead (for comparisons, or where
+the events executor misbehaves).
 """
 
 from __future__ import annotations
@@ -31,9 +35,15 @@ from exo_controller.core.discovery import apply_localhost_discovery_default
 EXECUTOR_ENV = 'EXO_ROS_EXECUTOR'
 #: Executor kinds: ``events`` (default) or ``single`` (rclpy's SingleThreadedExecutor).
 EXECUTORS = ('events', 'single')
-#: Longest time the spin loop stays in the executor before it checks for the end, s. This is
-#: also how late a "done" condition or a signal can be noticed.
+#: Longest wait of the single-threaded executor before it checks the node's end, s (it also
+#: checks after every callback).
 SPIN_SLICE_S = 0.1
+#: Period of the timer that checks a node's end on the events executor, s: how late a "done"
+#: condition can be noticed.
+DONE_CHECK_S = 0.1
+#: Timeout of one events-executor spin, s: long, since only a finite timeout makes it run
+#: callbacks here; signals and the node's end stop it earlier.
+EVENTS_SPIN_S = 3600.0
 
 N = TypeVar('N', bound=Node)
 
@@ -64,21 +74,37 @@ def make_executor(kind: str | None = None) -> Executor:
     raise ValueError(f'executor kind: expected one of {", ".join(EXECUTORS)}, found {kind!r}')
 
 
-def spin_node(executor: Executor, done: Callable[[], bool] | None = None) -> None:
+def spin_node(executor: Executor, done: Callable[[], bool] | None = None,
+              node: Node | None = None) -> None:
     """Run the executor's callbacks until ``done()`` is true or the context shuts down.
 
-    ``done`` is checked at least every :data:`SPIN_SLICE_S` (after every callback on the
-    single-threaded executor). Raises what the executor raises: KeyboardInterrupt on SIGINT
-    (or ExternalShutdownException, whichever comes first), ExternalShutdownException on SIGTERM.
+    ``done`` is checked after every callback on the single-threaded executor, and every
+    :data:`DONE_CHECK_S` by a timer of ``node`` on the events executor. Raises what the
+    executor raises: KeyboardInterrupt on SIGINT (or ExternalShutdownException, whichever comes
+    first), ExternalShutdownException on SIGTERM.
+
+    :raises ValueError: ``done`` without ``node`` on the events executor.
     """
-    done = done or (lambda: False)
     if isinstance(executor, SingleThreadedExecutor):
-        while rclpy.ok() and not done():
+        while rclpy.ok() and not (done is not None and done()):
             executor.spin_once(timeout_sec=SPIN_SLICE_S)
         return
-    never = Future()  # only the timeout ends each slice
-    while rclpy.ok() and not done():
-        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+    finished = Future()
+    check = None
+    if done is not None:
+        if node is None:
+            raise ValueError('spin_node: a done condition on the events executor needs the node')
+
+        def check_done() -> None:
+            if not finished.done() and done():
+                finished.set_result(True)
+        check = node.create_timer(DONE_CHECK_S, check_done)
+    try:
+        while rclpy.ok() and not finished.done() and not (done is not None and done()):
+            executor.spin_until_future_complete(finished, timeout_sec=EVENTS_SPIN_S)
+    finally:
+        if check is not None:
+            node.destroy_timer(check)
 
 
 @contextmanager
@@ -147,7 +173,7 @@ def run_node(name: str, make_node: Callable[[], N],
     code: int | None = 0
     try:
         try:
-            spin_node(spinner, None if done is None else (lambda: done(node)))
+            spin_node(spinner, None if done is None else (lambda: done(node)), node)
             if rclpy.ok():
                 ended_by = 'done'
         except KeyboardInterrupt:
