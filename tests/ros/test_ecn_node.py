@@ -1,5 +1,8 @@
 """ecn_node in-process with real rclpy: parameters, validation, message-mode output."""
 
+import os
+import resource
+
 import numpy as np
 import pytest
 import rclpy
@@ -12,7 +15,8 @@ from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.model_io import save_model
 from exo_controller.core.network import make_network
 from exo_controller.core.ecn_params import ECN_NODE_SPEC
-from exo_controller.ros.ecn_node import EcnNode
+from exo_controller.ros.ecn_node import EcnNode, RELIABLE_DEPTH
+from exo_controller.ros.node_main import set_process_scheduling
 from helpers.ros_env import wait_until
 
 
@@ -48,10 +52,36 @@ def test_parameters_declared_with_descriptions(rclpy_init, model_dir):
     ({'slew_rate_nm_s': -1.0}, ConfigError, "'slew_rate_nm_s'.*>= 0"),
     ({'rate_hz': 'fast'}, ConfigError, "'rate_hz'.*a number, not str"),
     ({'trigger': 3}, ConfigError, "'trigger'.*a string, not int"),
+    ({'realtime_priority': 100}, ConfigError, "'realtime_priority'"),
 ])
 def test_bad_parameters_refuse_to_start(rclpy_init, model_dir, params, error, text):
     with pytest.raises(error, match=text):
         make_node(**{'model': str(model_dir), **params})
+
+
+def test_realtime_priority_puts_every_thread_on_sched_fifo(rclpy_init, model_dir):
+    permitted = os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= 1
+    node = make_node(model=str(model_dir), realtime_priority=1)
+    try:
+        policies = {os.sched_getscheduler(int(tid)) for tid in os.listdir('/proc/self/task')}
+        # not permitted: the node warns and keeps the normal scheduler
+        assert policies == ({os.SCHED_FIFO} if permitted else {os.SCHED_OTHER})
+    finally:
+        set_process_scheduling(0)
+        node.destroy_node()
+    assert {os.sched_getscheduler(int(tid)) for tid in os.listdir('/proc/self/task')} == \
+        {os.SCHED_OTHER}
+
+
+def test_reliable_input_queue_holds_a_fast_replay(rclpy_init, model_dir):
+    node = make_node(model=str(model_dir), trigger='message', sensor_qos='reliable')
+    try:
+        (sub,) = [s for s in node.subscriptions if s.topic_name == '/joint_states']
+        assert sub.qos_profile.depth == RELIABLE_DEPTH >= 2000  # a 20 s trial at 100 Hz
+        assert sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        assert node.torque_pub.qos_profile.depth == RELIABLE_DEPTH
+    finally:
+        node.destroy_node()
 
 
 def test_message_mode_publishes_one_command_per_sample(rclpy_init, model_dir):

@@ -62,3 +62,8 @@ ecn_node:
     # 'reliable' matches only reliable publishers. [one of 'best_effort', 'reliable'] (read-only
     # while running)
     sensor_qos: best_effort
+    # SCHED_FIFO priority (1-99) of the node's threads, so other processes on a busy CPU cannot
+    # delay a control tick (0 = the normal scheduler). Needs root, CAP_SYS_NICE or an rtprio
+    # limit; without them the node warns and runs normally. [0 <= realtime_priority <= 99]
+    # (read-only while running)
+    realtime_priority: 0

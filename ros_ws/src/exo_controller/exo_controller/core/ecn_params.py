@@ -89,4 +89,9 @@ ECN_NODE_SPEC = NodeSpec('ecn_node', 'exo_controller', (
               "Subscription to joint_states: 'best_effort' matches any publisher but may drop "
               "samples; 'reliable' matches only reliable publishers.",
               choices=('best_effort', 'reliable')),
+    ParamSpec('realtime_priority', 0,
+              "SCHED_FIFO priority (1-99) of the node's threads, so other processes on a busy "
+              'CPU cannot delay a control tick (0 = the normal scheduler). Needs root, '
+              'CAP_SYS_NICE or an rtprio limit; without them the node warns and runs normally.',
+              low=0, high=99),
 ))

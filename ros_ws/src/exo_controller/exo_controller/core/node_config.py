@@ -17,7 +17,7 @@ TRIGGERS = ECN_NODE_SPEC['trigger'].choices
 SENSOR_QOS = ECN_NODE_SPEC['sensor_qos'].choices
 #: The settings EcnNodeConfig holds itself (the rest go into ControllerConfig).
 _NODE_FIELDS = ('model', 'models_dir', 'selector', 'rate_hz', 'trigger', 'joint_names',
-                'commands_topic', 'sensor_qos')
+                'commands_topic', 'sensor_qos', 'realtime_priority')
 
 
 @dataclass(frozen=True)
@@ -32,6 +32,7 @@ class EcnNodeConfig:
     :param joint_names: device names of JOINT_NAMES, used on input and output.
     :param commands_topic: Float64MultiArray topic for ros2_control ('' = off).
     :param sensor_qos: ``best_effort`` (matches any publisher) or ``reliable``.
+    :param realtime_priority: SCHED_FIFO priority of the node's threads, 1-99 (0 = normal).
     :param controller: the core controller settings.
     """
 
@@ -43,6 +44,7 @@ class EcnNodeConfig:
     joint_names: tuple[str, ...] = _D['joint_names']
     commands_topic: str = _D['commands_topic']
     sensor_qos: str = _D['sensor_qos']
+    realtime_priority: int = _D['realtime_priority']
     controller: ControllerConfig = ControllerConfig()
 
     def __post_init__(self) -> None:

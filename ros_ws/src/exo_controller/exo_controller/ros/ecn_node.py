@@ -38,12 +38,19 @@ from exo_controller.core.model_cache import ModelCache
 from exo_controller.core.terrain_selector import TerrainSelector
 from exo_controller.core.node_config import ecn_node_config, EcnNodeConfig
 from exo_controller.core.problem_log import held_back_note, ProblemLog
-from exo_controller.ros.node_main import run_node
+from exo_controller.ros.node_main import run_node, set_process_scheduling
 from exo_controller.ros.parameters import declare_spec
 
 
 #: Folder of the terrain selector under models_dir (``model:=auto`` without ``selector``).
 SELECTOR_FOLDER = 'terrain_selector'
+#: Queue depth of a reliable joint_states subscription and of the command publishers: 100 s
+#: of a 100 Hz stream, so a replay far faster than the controller queues up instead of
+#: overwriting the oldest samples (a depth of 1000 lost samples from a 60x replay).
+RELIABLE_DEPTH = 10000
+#: Queue depth of a best-effort joint_states subscription: a controller should not work
+#: through a stale backlog.
+BEST_EFFORT_DEPTH = 100
 
 
 class EcnNode(Node):
@@ -81,13 +88,15 @@ class EcnNode(Node):
         # reliable: a deep queue so bursts (fast replays, busy CPUs) are delayed, not dropped;
         # best effort: a short one, a controller should not work through a stale backlog
         reliable = self.config.sensor_qos == 'reliable'
-        qos = QoSProfile(depth=1000 if reliable else 100,
+        qos = QoSProfile(depth=RELIABLE_DEPTH if reliable else BEST_EFFORT_DEPTH,
                          reliability=(ReliabilityPolicy.RELIABLE if reliable
                                       else ReliabilityPolicy.BEST_EFFORT))
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, qos)
-        self.torque_pub = self.create_publisher(JointState, 'exo/torque_command', 1000)
+        # a reliable writer drops unacknowledged commands once its history is full
+        self.torque_pub = self.create_publisher(JointState, 'exo/torque_command',
+                                                RELIABLE_DEPTH)
         self.commands_pub = (self.create_publisher(Float64MultiArray,
-                                                   self.config.commands_topic, 1000)
+                                                   self.config.commands_topic, RELIABLE_DEPTH)
                              if self.config.commands_topic else None)
         self._last_status: Status | None = None
         self._problems = ProblemLog()
@@ -99,11 +108,24 @@ class EcnNode(Node):
             # restarted by every fresh sample, so it fires watchdog_s after the newest one
             self._watchdog = self.create_timer(self.config.controller.watchdog_s,
                                                self._on_watchdog)
+        self._set_scheduling(self.config.realtime_priority)
         self.get_logger().info(
             f"model '{model.name}' from {model.path}, trigger={self.config.trigger}, "
             f'rate={self.config.rate_hz} Hz, delay_s={self.config.controller.delay_s}, '
             f'max_torque={self.config.controller.max_torque_nm} N*m; ready to switch to '
             f'{preloaded}')
+
+    def _set_scheduling(self, priority: int) -> None:
+        """Run the node's threads on SCHED_FIFO at ``priority`` (> 0); warn if not permitted."""
+        if priority <= 0:
+            return
+        try:
+            threads = set_process_scheduling(priority)
+        except OSError as exc:
+            self.get_logger().warning(f'realtime_priority={priority}: cannot use SCHED_FIFO '
+                                      f'({exc}); running on the normal scheduler')
+            return
+        self.get_logger().info(f'realtime_priority={priority}: {threads} threads on SCHED_FIFO')
 
     def _load_selector(self, selector: str) -> tuple[TerrainSelector, dict]:
         """Load the terrain selector and every model it names (model name -> policy).

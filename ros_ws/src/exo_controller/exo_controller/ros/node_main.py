@@ -48,6 +48,26 @@ EVENTS_SPIN_S = 3600.0
 N = TypeVar('N', bound=Node)
 
 
+def set_process_scheduling(priority: int) -> int:
+    """Put every thread of this process on SCHED_FIFO at ``priority`` (0: back to SCHED_OTHER).
+
+    Threads started later inherit the policy of the thread that starts them. Linux only.
+
+    :returns: the number of threads changed.
+    :raises OSError: not permitted (no root, CAP_SYS_NICE or rtprio limit) or not supported.
+    """
+    policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
+    param = os.sched_param(priority if priority > 0 else 0)
+    changed = 0
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(tid), policy, param)
+        except ProcessLookupError:  # the thread ended meanwhile
+            continue
+        changed += 1
+    return changed
+
+
 def executor_kind(environ: dict[str, str] | None = None) -> str:
     """Return the executor kind chosen by :data:`EXECUTOR_ENV` (``events`` when unset or empty).
 
