@@ -15,6 +15,9 @@ contract names (speed does not depend on the weights).
 - ``paper_study_s``: wall time of the command ``exo-eval evaluate --bags DIR --models DIR
   --no-figures --quiet --out DIR`` on the 81 bags (process start, bag reading, inference, metrics
   and the written tables); median over repeats. The same command with figures is timed once.
+  The detail also gives the CPU time of a process that only imports what the command imports
+  before it reads a bag (``paper_study_import_cpu_s_runs``: interpreter, parser, torch, scipy),
+  the part of ``paper_study_s`` that no change inside the evaluation can shorten.
 """
 
 from __future__ import annotations
@@ -36,7 +39,11 @@ TRIAL_S = 20.0
 REPEATS = 3
 #: Timed in-process runs (each about 0.3-0.6 s; a median of more runs is steadier when shared).
 INPROCESS_REPEATS = 7
-TARGET_SAMPLES_PER_S = 1e6
+TARGET_SAMPLES_PER_S = 5e6
+TARGET_PAPER_STUDY_S = 3.0
+#: What ``exo-eval evaluate`` imports before reading a bag: its parser and its run's modules.
+IMPORT_PROBE = ('import exo_eval.cli as cli; cli.build_parser(); import exo_eval.core.bags, '
+                'exo_eval.core.document, exo_eval.core.evaluate, exo_eval.core.report')
 DEFAULT_DELAYS_S = (0.0, 0.05, 0.1, 0.15)
 
 
@@ -105,6 +112,11 @@ def run(repeats: int = REPEATS) -> dict:
         progress(f'offline CLI {r + 1}/{repeats}: {walls[-1]:.1f} s wall, {cli_cpu[-1]:.1f} s '
                  f'CPU')
     load_cli_after = os.getloadavg()[0]
+    import_walls: list[float] = []
+    import_cpu: list[float] = []
+    for _ in range(repeats):
+        import_walls.append(_timed(['python3', '-c', IMPORT_PROBE], import_cpu))
+    progress(f'offline: the command\'s imports alone: {median(import_cpu):.2f} s CPU median')
     with_figures = _timed(command[:-2] + ['--quiet', '--out', str(work / 'out_figures')])
     progress(f'offline CLI with figures: {with_figures:.1f} s')
     sps = median(rates)
@@ -121,10 +133,14 @@ def run(repeats: int = REPEATS) -> dict:
                 'load_average_1m_timed_runs': [round(load_before, 2), round(load_after, 2)],
                 'paper_study_command': ' '.join(command[:2]) + ' --bags BAGS --models MODELS '
                                                                '--no-figures --quiet --out OUT',
+                'target_paper_study_s': TARGET_PAPER_STUDY_S,
+                'meets_paper_study_target': median(walls) <= TARGET_PAPER_STUDY_S,
                 'paper_study_s_runs': [round(w, 2) for w in walls],
                 'paper_study_cpu_s_runs': [round(c, 2) for c in cli_cpu],
                 'load_average_1m_cli_runs': [round(load_cli_before, 2),
                                              round(load_cli_after, 2)],
+                'paper_study_import_s_runs': [round(w, 2) for w in import_walls],
+                'paper_study_import_cpu_s_runs': [round(c, 2) for c in import_cpu],
                 'paper_study_with_figures_s': round(with_figures, 2),
                 'read_all_bags_s': round(read_s, 2),
                 'profile_top_cumulative': profile}}
