@@ -55,9 +55,13 @@ TARGET_P99_US = 2000.0
 
 
 class RoundTripProbe:
-    """Publish to ``/<ns>/joint_states`` and time ``/<ns>/exo/torque_command`` replies."""
+    """Publish to ``/<ns>/joint_states`` and time ``/<ns>/exo/torque_command`` replies.
 
-    def __init__(self, namespaces=NAMESPACES) -> None:
+    :param with_send_times: also keep each reply's middleware source timestamp (the node's
+        publish time, system clock ns) in :attr:`send_times`.
+    """
+
+    def __init__(self, namespaces=NAMESPACES, with_send_times: bool = False) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -67,6 +71,8 @@ class RoundTripProbe:
         self.pubs = {}
         self.received: dict[str, dict[int, int]] = {ns: {} for ns in namespaces}
         self.arrivals: dict[str, list[int]] = {ns: [] for ns in namespaces}
+        self.send_times: dict[str, list[int]] = {ns: [] for ns in namespaces}
+        self._with_send_times = with_send_times
         for ns in namespaces:
             self.pubs[ns] = self.node.create_publisher(JointState, f'/{ns}/joint_states',
                                                        reliable)
@@ -79,12 +85,17 @@ class RoundTripProbe:
     def _receiver(self, ns: str):
         store = self.received[ns]
         arrivals = self.arrivals[ns]
+        send_times = self.send_times[ns]
 
         def on_reply(msg) -> None:
             now = time.perf_counter_ns()
             store.setdefault(stamp_ns_of(msg), now)
             arrivals.append(now)
-        return on_reply
+
+        def on_reply_with_info(msg, info) -> None:
+            on_reply(msg)
+            send_times.append(info['source_timestamp'])
+        return on_reply_with_info if self._with_send_times else on_reply
 
     def spin_until(self, deadline_ns: int) -> None:
         """Handle callbacks until ``perf_counter_ns() >= deadline_ns`` (wakes on data)."""
@@ -123,6 +134,7 @@ class RoundTripProbe:
         for ns in self.pubs:
             self.received[ns].clear()
             self.arrivals[ns].clear()
+            self.send_times[ns].clear()
 
     def run(self, base_stamp_ns: int, angle: np.ndarray, velocity: np.ndarray, names
             ) -> dict[str, list[int]]:

@@ -22,7 +22,7 @@ from pathlib import Path
 from bench.common import DomainLease, progress, ros_env, save_test_model, Skip
 from bench.stats import max_passing
 
-RATES = (5.0, 20.0, 40.0, 50.0, 60.0, 80.0)
+RATES = (5.0, 20.0, 40.0, 50.0, 60.0, 80.0, 100.0, 150.0, 200.0)
 TRIAL_S = 20.0
 TARGET = 50.0
 ECN_QOS = 'reliable'
