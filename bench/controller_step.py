@@ -34,7 +34,7 @@ from pathlib import Path
 from bench.common import gait, progress, REPO_ROOT, save_test_model
 from bench.stats import percentile
 
-BASELINE_COMMIT = '6c1a92f'
+BASELINE_COMMIT = '0c0160c'
 PACKAGE_DIR = REPO_ROOT / 'ros_ws' / 'src' / 'exo_controller' / 'exo_controller'
 #: Package files (relative to the package folder) that the baseline keeps from this tree.
 CURRENT_MODULES = ('ros/node_main.py',)
@@ -111,38 +111,34 @@ def loop_durations_ns(mode: str, steps: int) -> dict[str, list[int]]:
 def step_parts_us(steps: int = 3000) -> dict:
     """Median time of each part of one step in a hot loop, us (this tree's modules).
 
-    The parts are timed one after another on the same inputs (not inside ``step``), so their sum
-    differs from a step by the controller's own bookkeeping (delay line, command, watchdog).
+    The parts of the common case (a valid 100 Hz sample on the grid, no output delay) are timed
+    one after another on the same inputs (not inside ``step``), so their sum differs from a
+    step by the controller's own bookkeeping (watchdog, switch, command).
     """
     import numpy as np
-    from exo_controller.core.features import feature_buffer, joint_values, values_in_range
+    from exo_controller.core.features import checked_sample, feature_buffer
     from exo_controller.core.history import KinematicsHistory
     from exo_controller.core.network import make_network, NumpyEcn
-    from exo_controller.core.safety import clamp_torque_values
     net = NumpyEcn(make_network(11).state_dict())
-    history = KinematicsHistory()
     features = feature_buffer(0.025)
+    history = KinematicsHistory(window=features)
     angle, velocity = gait(steps)
     clock = time.perf_counter_ns
-    parts: dict[str, list[int]] = {'joint_values_x2_and_range': [], 'history_push': [],
-                                   'write_window': [], 'network_forward_one': [],
-                                   'clamp_and_command_array': []}
+    parts: dict[str, list[int]] = {'checked_sample': [], 'history_push': [],
+                                   'network_forward_one': [], 'scale_and_values': []}
     for k in range(steps):
         a_row, v_row = np.array(angle[k]), np.array(velocity[k])
         t0 = clock()
-        a, v = joint_values(a_row), joint_values(v_row)
-        values_in_range(a, v)
+        a, v = checked_sample(a_row, v_row)
         t1 = clock()
         history.push_values(10_000_000_000 + k * 10_000_000, a, v)
         t2 = clock()
-        history.write_window(features)
-        t3 = clock()
         normalized = net.forward_one(features)
+        t3 = clock()
+        np.multiply(normalized, 50.0).tolist()
         t4 = clock()
-        np.array(clamp_torque_values(normalized.tolist(), 50.0))
-        t5 = clock()
         if k >= WARMUP_STEPS:
-            for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+            for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
                 parts[key].append(dt)
     return {key: round(percentile(v, 50) / 1e3, 2) for key, v in parts.items()}
 

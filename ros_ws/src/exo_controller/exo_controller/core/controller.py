@@ -27,18 +27,20 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Callable, Mapping, Protocol
+from typing import Callable, Mapping, NamedTuple, Protocol
 
 import numpy as np
 
 from exo_controller.core.ecn_params import ECN_NODE_SPEC
 from exo_controller.core.errors import ConfigError
-from exo_controller.core.features import (feature_buffer, joint_values, N_JOINTS, N_WINDOW,
-                                          SAMPLE_PERIOD_NS, values_in_range)
+from exo_controller.core.features import (checked_sample, feature_buffer, N_JOINTS, N_WINDOW,
+                                          SAMPLE_PERIOD_NS)
 from exo_controller.core.history import KinematicsHistory
 from exo_controller.core.model_switch import ModelSwitch, TorqueSource
 from exo_controller.core.safety import (clamp_torque, clamp_torque_values, DelayLine,
                                         slew_limit)
+
+assert N_JOINTS == 4  # the step unpacks one sample as 4 named floats
 
 _SPEC = ECN_NODE_SPEC
 #: Period of the ECN (its 100 Hz history), s: the step of a model switch's crossfade.
@@ -101,8 +103,7 @@ class ControllerConfig:
                 _SPEC[name].validate(value, ConfigError)
 
 
-@dataclass(frozen=True)
-class JointSample:
+class JointSample(NamedTuple):
     """One kinematics sample, joint order JOINT_NAMES.
 
     :param stamp_ns: sample time, integer ns.
@@ -115,18 +116,26 @@ class JointSample:
     velocity_rad_s: np.ndarray
 
 
-@dataclass(frozen=True)
-class TorqueCommand:
-    """A command to publish.
+class TorqueCommand(NamedTuple):
+    """A command to publish (immutable; a named tuple, cheap to build once per step).
 
     :param stamp_ns: stamp of the newest input used (+ output delay), ns.
-    :param torque_nm: (4,) flexion-positive torques, N*m, clamped and finite.
+    :param torque_nm: (4,) flexion-positive torques, N*m, clamped and finite; the command's
+        own array.
     :param status: why it has this value.
     """
 
     stamp_ns: int
     torque_nm: np.ndarray
     status: Status
+
+
+# Plain names for the statuses: an enum member lookup costs more than the rest of a step's
+# bookkeeping.
+_OK, _WARMING_UP, _DELAYING = Status.OK, Status.WARMING_UP, Status.DELAYING
+_BAD_INPUT, _STALE = Status.BAD_INPUT, Status.STALE
+_new_command = tuple.__new__  # TorqueCommand without its Python-level __new__: (cls, fields)
+_multiply = np.multiply
 
 
 class EcnController:
@@ -140,6 +149,13 @@ class EcnController:
     ``delay_s`` or ``max_torque_nm`` starts a crossfade at the next control period (a new
     100 Hz grid point) through :class:`~exo_controller.core.model_switch.ModelSwitch`; the
     history is kept.
+
+    A step does as little as it can, since at 100 Hz it runs with cold caches and every
+    Python or numpy call costs several times its hot time: the history writes its window into
+    the network's input buffer in place, the 4-joint bookkeeping (range check, clamp, last
+    output) is plain Python floats, and the common case (no output delay, slew limit, model
+    chooser or switch in progress) bypasses the delay line and the switch's blend. The other
+    paths compute the same numbers the general way.
     """
 
     def __init__(self, policy: Policy, config: ControllerConfig | None = None,
@@ -150,15 +166,26 @@ class EcnController:
                                   SAMPLE_PERIOD_S, self.config.switch_blend_s)
         self._chooser: ModelChooser | None = None
         self._chooser_policies: Mapping[str, Policy] = {}
-        self.history = KinematicsHistory(self.config.max_gap_s)
-        self._delay = DelayLine(self.config.output_delay_s)
+        # the network's input: the history keeps its window in [:32], the delay goes in [32]
         self._features = feature_buffer(self.config.delay_s)
-        self._last_output = np.zeros(N_JOINTS)
+        self._features_view = memoryview(self._features)
+        self.history = KinematicsHistory(self.config.max_gap_s, window=self._features)
+        self._delay = DelayLine(self.config.output_delay_s)
+        self._last_output: list[float] = [0.0] * N_JOINTS
         self._last_output_stamp_ns: int | None = None
         self._fresh_received_ns: int | None = None
         self._computed_grid_ns: int | None = None
         self._bad_input = False
+        self._forward_policy: Policy | None = None
+        self._forward_one: Callable[[np.ndarray], np.ndarray] | None = None
         self.bad_samples = 0
+        self._derive_settings()
+
+    def _derive_settings(self) -> None:
+        # what a step reads per call, worked out once per change of settings
+        self._watchdog_ns = self.config.watchdog_s * 1e9
+        self._direct = (self._delay.delay_ns == 0 and not self.config.slew_rate_nm_s
+                        and self._chooser is None)
 
     @property
     def policy(self) -> Policy:
@@ -192,6 +219,7 @@ class EcnController:
         self.switch.blend_s = config.switch_blend_s
         if source != target:
             self.switch.request(source, config.switch_blend_s)
+        self._derive_settings()
 
     def choose_models_with(self, chooser: ModelChooser | None,
                            policies: Mapping[str, Policy] | None = None) -> None:
@@ -206,6 +234,7 @@ class EcnController:
         """
         self._chooser = chooser
         self._chooser_policies = dict(policies or {})
+        self._derive_settings()
 
     def push(self, sample: JointSample, received_ns: int | None = None) -> Status:
         """Store one input sample; ``received_ns`` is the local clock at receipt (watchdog).
@@ -215,20 +244,28 @@ class EcnController:
 
         :returns: BAD_INPUT for a rejected sample, else WARMING_UP or OK.
         """
-        received = sample.stamp_ns if received_ns is None else int(received_ns)
-        angle = joint_values(sample.angle_rad)
-        velocity = joint_values(sample.velocity_rad_s)
-        if not values_in_range(angle, velocity):
-            self._fresh_received_ns = received
-            self.bad_samples += 1
-            self._bad_input = True
-            self.history.reset()
-            self._delay.clear()
-            return Status.BAD_INPUT
+        stamp_ns = sample.stamp_ns
+        return self._push(stamp_ns, sample.angle_rad, sample.velocity_rad_s,
+                          stamp_ns if received_ns is None else int(received_ns))
+
+    def _push(self, stamp_ns: int, angle_rad, velocity_rad_s, received_ns: int) -> Status:
+        values = checked_sample(angle_rad, velocity_rad_s)
+        if values is None:
+            self._reject(received_ns)
+            return _BAD_INPUT
         self._bad_input = False
-        if self.history.push_values(sample.stamp_ns, angle, velocity) > 0:
-            self._fresh_received_ns = received
-        return Status.OK if self.history.ready else Status.WARMING_UP
+        history = self.history
+        if history.push_values(stamp_ns, values[0], values[1]) > 0:
+            self._fresh_received_ns = received_ns
+        return _OK if history.ready else _WARMING_UP
+
+    def _reject(self, received_ns: int) -> None:
+        # a bad sample restarts the watchdog (the node knows the input is there) and the history
+        self._fresh_received_ns = received_ns
+        self.bad_samples += 1
+        self._bad_input = True
+        self.history.reset()
+        self._delay.clear()
 
     @property
     def last_fresh_received_ns(self) -> int | None:
@@ -244,28 +281,49 @@ class EcnController:
         Without ``received_ns`` the sample's stamp is the clock (offline use): a repeated
         stamp then never ages, so a node must pass its local receipt time.
         """
-        self.push(sample, received_ns)
-        now_ns = sample.stamp_ns if received_ns is None else int(received_ns)
-        if not self._bad_input and self._is_stale(now_ns):
-            return self._stale(now_ns)
-        return self._output(sample.stamp_ns)
+        # :meth:`push` then :meth:`_output`, written out for the common case (a valid sample
+        # on a new grid point, computed without delay line, slew limit, chooser or blend);
+        # every other case goes through the general methods.
+        stamp_ns = sample.stamp_ns
+        now_ns = stamp_ns if received_ns is None else int(received_ns)
+        values = checked_sample(sample.angle_rad, sample.velocity_rad_s)
+        if values is None:
+            self._reject(now_ns)
+            return self._zero(stamp_ns, _BAD_INPUT)
+        self._bad_input = False
+        history = self.history
+        if history.push_values(stamp_ns, values[0], values[1]) > 0:
+            # fresh, so not stale: the watchdog (> 0 s) starts from now
+            self._fresh_received_ns = now_ns
+            grid_ns = history.newest_grid_stamp_ns
+            source = (self.switch.begin_steady_period()
+                      if history.ready and grid_ns != self._computed_grid_ns and self._direct
+                      and not self._delay.items else None)
+            if source is not None:
+                self._computed_grid_ns = grid_ns
+                torque, self._last_output = self._source_torque(source)
+                stamp_ns = int(stamp_ns)
+                self._last_output_stamp_ns = stamp_ns
+                return _new_command(TorqueCommand, (stamp_ns, torque, _OK))
+        else:
+            fresh_ns = self._fresh_received_ns
+            if fresh_ns is None or now_ns - fresh_ns >= self._watchdog_ns:
+                return self._stale(now_ns)
+        return self._output(stamp_ns)
 
     def command_at(self, now_ns: int) -> TorqueCommand:
         """Timer mode (and the message-mode watchdog): the command to publish at ``now_ns``."""
-        if self._is_stale(now_ns):
+        fresh_ns = self._fresh_received_ns
+        if fresh_ns is None or now_ns - fresh_ns >= self._watchdog_ns:
             return self._stale(now_ns)
         return self._output(self.history.last_stamp_ns or 0)
-
-    def _is_stale(self, now_ns: int) -> bool:
-        return self._fresh_received_ns is None or \
-            now_ns - self._fresh_received_ns >= self.config.watchdog_s * 1e9
 
     def _stale(self, now_ns: int) -> TorqueCommand:
         # Queued commands were computed from inputs that are now too old to act on. The grid
         # point already computed stays marked, so only a fresh sample yields a torque again.
         self._delay.clear()
         computed_grid_ns = self._computed_grid_ns
-        command = self._zero(now_ns, Status.STALE)  # no input is used: stamp with the clock
+        command = self._zero(now_ns, _STALE)  # no input is used: stamp with the clock
         self._computed_grid_ns = computed_grid_ns
         return command
 
@@ -273,23 +331,43 @@ class EcnController:
         """ECN torque in N*m (clamped) for the current history; zeros when not ready."""
         if not self.history.ready:
             return np.zeros(N_JOINTS)
-        features = self._features  # reused: no per-step allocation on the way in
-        self.history.write_window(features)
+        features = self._features  # the history's window is in [:32]
         if self._chooser is not None:
             self._choose(features[:N_WINDOW].copy())
         source = self.switch.begin_period()  # a pending switch starts here, a period boundary
-        features[N_WINDOW] = source.delay_s
-        forward_one = getattr(source.policy, 'forward_one', None)
-        if forward_one is not None:
-            normalized = forward_one(features)
-        else:  # a plain callable may keep its input: give it its own
-            normalized = np.asarray(source.policy(features.copy()),
-                                    dtype=np.float64).reshape(N_JOINTS)
-        torque = np.array(clamp_torque_values(normalized.tolist(), source.max_torque_nm))
+        torque = self._source_torque(source)[0]
         if not self.switch.blending:
             return torque
         blended = self.switch.torque_nm(features[:N_WINDOW], current_nm=torque)
         return clamp_torque(blended, self.config.max_torque_nm)
+
+    def _source_torque(self, source: TorqueSource) -> tuple[np.ndarray, list[float]]:
+        """Compute ``source``'s clamped torque (N*m) for the history in the input buffer.
+
+        :returns: the torque as a new (4,) array and as 4 floats (equal values).
+        """
+        features = self._features
+        self._features_view[N_WINDOW] = source.delay_s
+        policy = source.policy
+        if policy is not self._forward_policy:
+            self._forward_policy = policy
+            self._forward_one = getattr(policy, 'forward_one', None)
+        forward_one = self._forward_one
+        if forward_one is not None:
+            normalized = forward_one(features)
+        else:  # a plain callable may keep its input: give it its own
+            normalized = np.asarray(policy(features.copy()), dtype=np.float64).reshape(N_JOINTS)
+        max_nm = source.max_torque_nm
+        # one ufunc (its machinery is warm from the network) makes the command's own array
+        torque = _multiply(normalized, max_nm)
+        values = torque.tolist()
+        t0, t1, t2, t3 = values
+        low_nm = -max_nm
+        if low_nm <= t0 <= max_nm and low_nm <= t1 <= max_nm and low_nm <= t2 <= max_nm \
+                and low_nm <= t3 <= max_nm:
+            return torque, values  # within the clamp (a tanh output always is)
+        values = clamp_torque_values(normalized.tolist(), max_nm)
+        return np.array(values), values
 
     def _choose(self, kinematic_features: np.ndarray) -> None:
         name = self._chooser.update(kinematic_features)
@@ -300,35 +378,46 @@ class EcnController:
 
     def _output(self, input_stamp_ns: int) -> TorqueCommand:
         if self._bad_input:
-            return self._zero(input_stamp_ns, Status.BAD_INPUT)
-        if not self.history.ready:
-            return self._zero(input_stamp_ns, Status.WARMING_UP)
-        grid_ns = self.history.newest_grid_stamp_ns
+            return self._zero(input_stamp_ns, _BAD_INPUT)
+        history = self.history
+        if not history.ready:
+            return self._zero(input_stamp_ns, _WARMING_UP)
+        grid_ns = history.newest_grid_stamp_ns
+        delay = self._delay
         if grid_ns != self._computed_grid_ns:
             self._computed_grid_ns = grid_ns
-            self._delay.push(input_stamp_ns, self.raw_command())
-        due = self._delay.pop_due(input_stamp_ns)
+            source = self.switch.begin_steady_period() if self._direct and not delay.items \
+                else None
+            if source is not None:
+                # nothing queued, slewed, chosen or blended: the source's torque is the output
+                torque, self._last_output = self._source_torque(source)
+                stamp_ns = int(input_stamp_ns)
+                self._last_output_stamp_ns = stamp_ns
+                return _new_command(TorqueCommand, (stamp_ns, torque, _OK))
+            delay.push(input_stamp_ns, self.raw_command())
+        due = delay.pop_due(input_stamp_ns)
         if due is None:
-            if self._delay.delay_ns and self._last_output_stamp_ns is None:
-                return self._zero(input_stamp_ns, Status.DELAYING)
-            return TorqueCommand(self._last_output_stamp_ns or input_stamp_ns,
-                                 self._last_output.copy(), Status.OK)
+            last_stamp_ns = self._last_output_stamp_ns
+            if delay.delay_ns and last_stamp_ns is None:
+                return self._zero(input_stamp_ns, _DELAYING)
+            return _new_command(TorqueCommand, (last_stamp_ns or input_stamp_ns,
+                                                np.array(self._last_output), _OK))
         stamp_ns, torque = due
-        stamp_ns += self._delay.delay_ns
-        dt_s = 0.0 if self._last_output_stamp_ns is None else \
-            (stamp_ns - self._last_output_stamp_ns) * 1e-9
+        stamp_ns += delay.delay_ns
         if self.config.slew_rate_nm_s and self._last_output_stamp_ns is not None:
+            dt_s = (stamp_ns - self._last_output_stamp_ns) * 1e-9
             # both ends are within the clamp, so the slew-limited torque is too
-            torque = slew_limit(self._last_output, torque, dt_s, self.config.slew_rate_nm_s)
-        self._last_output = torque
+            torque = slew_limit(np.array(self._last_output), torque, dt_s,
+                                self.config.slew_rate_nm_s)
+        self._last_output = torque.tolist()
         self._last_output_stamp_ns = stamp_ns
-        return TorqueCommand(stamp_ns, torque.copy(), Status.OK)
+        return TorqueCommand(stamp_ns, torque, _OK)  # the queued array, referenced nowhere else
 
     def _zero(self, stamp_ns: int, status: Status) -> TorqueCommand:
         self.switch.finish()  # nothing to crossfade from a zero output
-        if self._chooser is not None and status in (Status.BAD_INPUT, Status.WARMING_UP):
+        if self._chooser is not None and status in (_BAD_INPUT, _WARMING_UP):
             self._chooser.interrupt()  # the history broke: the stride in progress is lost
-        self._last_output = np.zeros(N_JOINTS)
+        self._last_output = [0.0] * N_JOINTS
         self._last_output_stamp_ns = None
         self._computed_grid_ns = None
         return TorqueCommand(int(stamp_ns), np.zeros(N_JOINTS), status)

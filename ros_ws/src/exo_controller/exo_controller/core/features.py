@@ -44,6 +44,7 @@ VELOCITY_LIMIT_RAD_S = 40.0
 _ANGLE_LOW = np.array([ANGLE_LIMITS_RAD[j][0] for j in JOINT_NAMES])
 _ANGLE_HIGH = np.array([ANGLE_LIMITS_RAD[j][1] for j in JOINT_NAMES])
 _FLOAT64 = np.dtype(np.float64)
+_SAMPLE_SHAPE = (N_JOINTS,)
 _ANGLE_LOW_0, _ANGLE_LOW_1, _ANGLE_LOW_2, _ANGLE_LOW_3 = _ANGLE_LOW.tolist()
 _ANGLE_HIGH_0, _ANGLE_HIGH_1, _ANGLE_HIGH_2, _ANGLE_HIGH_3 = _ANGLE_HIGH.tolist()
 
@@ -178,10 +179,40 @@ def values_in_range(angle_rad: list[float], velocity_rad_s: list[float]) -> bool
             and -vmax <= v3 <= vmax)
 
 
+def checked_sample(angle_rad, velocity_rad_s) -> tuple[list[float], list[float]] | None:
+    """:func:`joint_values` of a sample's angles and velocities, None when out of range.
+
+    One call for what a controller does with each input sample; the same conversions and
+    comparisons as :func:`joint_values` and :func:`values_in_range`.
+
+    :raises ValueError: when either does not hold exactly 4 values.
+    """
+    if type(angle_rad) is np.ndarray and angle_rad.dtype is _FLOAT64 \
+            and angle_rad.shape == _SAMPLE_SHAPE:
+        angle = angle_rad.tolist()
+    else:
+        angle = joint_values(angle_rad)
+    if type(velocity_rad_s) is np.ndarray and velocity_rad_s.dtype is _FLOAT64 \
+            and velocity_rad_s.shape == _SAMPLE_SHAPE:
+        velocity = velocity_rad_s.tolist()
+    else:
+        velocity = joint_values(velocity_rad_s)
+    a0, a1, a2, a3 = angle
+    v0, v1, v2, v3 = velocity
+    vmax = VELOCITY_LIMIT_RAD_S
+    if (_ANGLE_LOW_0 <= a0 <= _ANGLE_HIGH_0 and _ANGLE_LOW_1 <= a1 <= _ANGLE_HIGH_1
+            and _ANGLE_LOW_2 <= a2 <= _ANGLE_HIGH_2 and _ANGLE_LOW_3 <= a3 <= _ANGLE_HIGH_3
+            and -vmax <= v0 <= vmax and -vmax <= v1 <= vmax and -vmax <= v2 <= vmax
+            and -vmax <= v3 <= vmax):
+        return angle, velocity
+    return None
+
+
 def feature_buffer(delay_s: float) -> np.ndarray:
     """Return a (33,) float64 input buffer whose delay entry is ``delay_s``, window zero.
 
-    A controller keeps one and refills ``[:32]`` per step
+    A controller keeps one and lets its history keep the window in ``[:32]``
+    (``KinematicsHistory(window=...)``) or copies it there
     (:meth:`~exo_controller.core.history.KinematicsHistory.write_window`): no allocation.
     """
     out = np.zeros(N_FEATURES)

@@ -40,44 +40,48 @@ class KinematicsHistory:
     are bit-identical to an array version.
 
     :param max_gap_s: longest input gap bridged by interpolation, in s.
+    :param window: where to keep the window: the first 32 entries of this contiguous float64
+        array (e.g. the network's (33,) input, so the window needs no copy), or None for an own
+        array. Its entries are only meaningful while :attr:`ready`.
+    :raises ValueError: ``max_gap_s <= 0`` or an unusable ``window``.
     """
 
-    def __init__(self, max_gap_s: float = 0.05) -> None:
+    def __init__(self, max_gap_s: float = 0.05, window: np.ndarray | None = None) -> None:
         if max_gap_s <= 0:
             raise ValueError(f'max_gap_s must be > 0, found {max_gap_s}')
+        if window is None:
+            window = np.zeros(N_WINDOW)
+        elif window.dtype != np.float64 or window.ndim != 1 or window.shape[0] < N_WINDOW \
+                or not window.flags.c_contiguous:
+            raise ValueError(f'window must be a contiguous float64 array of >= {N_WINDOW} '
+                             f'entries, found {window.dtype} {window.shape}')
         self.max_gap_ns = int(round(max_gap_s * 1e9))
-        self._window = np.zeros(N_WINDOW)
+        self._window = window[:N_WINDOW]
         self._window_view = memoryview(self._window)
         self._count = 0
+        #: True when 4 grid samples are held (read-only; an attribute, read once per step)
+        self.ready = False
+        #: grid time of the newest history entry, ns (read-only)
+        self.newest_grid_stamp_ns: int | None = None
         self._last_stamp_ns: int | None = None
         self._last_angle: list[float] = [0.0] * N_JOINTS
         self._last_velocity: list[float] = [0.0] * N_JOINTS
         self._next_grid_ns: int | None = None
-        self._newest_grid_ns: int | None = None
         self.dropped_out_of_order = 0
         self.resets = 0
 
     def reset(self) -> None:
         """Forget all samples (the next sample re-anchors the grid)."""
         self._count = 0
+        self.ready = False
+        self.newest_grid_stamp_ns = None
         self._last_stamp_ns = None
         self._next_grid_ns = None
-        self._newest_grid_ns = None
-
-    @property
-    def ready(self) -> bool:
-        """True when 4 grid samples are held."""
-        return self._count >= HISTORY_LEN
 
     @property
     def last_stamp_ns(self) -> int | None:
         """Stamp of the newest accepted input sample, ns."""
         return self._last_stamp_ns
-
-    @property
-    def newest_grid_stamp_ns(self) -> int | None:
-        """Grid time of the newest history entry, ns."""
-        return self._newest_grid_ns
 
     def push(self, stamp_ns: int, angle_rad, velocity_rad_s) -> int:
         """Add one input sample: (4,) arrays or sequences, joint order JOINT_NAMES.
@@ -94,10 +98,31 @@ class KinematicsHistory:
 
         The lists are kept (not copied) until the next sample: do not change them afterwards.
         """
-        stamp_ns = int(stamp_ns)
+        if type(stamp_ns) is not int:
+            stamp_ns = int(stamp_ns)
         last_ns = self._last_stamp_ns
         if last_ns is not None:
             step_ns = stamp_ns - last_ns
+            if step_ns == SAMPLE_PERIOD_NS <= self.max_gap_ns and self._next_grid_ns == stamp_ns:
+                # the common case, a 100 Hz input on the grid: one entry, stored as it is
+                # (:meth:`_append` written out: one call less per step)
+                a0, a1, a2, a3 = angle
+                v0, v1, v2, v3 = velocity
+                window = self._window_view
+                window[:_NEWEST] = window[_PER_SAMPLE:]
+                window[_NEWEST], window[_NEWEST + 1] = a0, v0
+                window[_NEWEST + 2], window[_NEWEST + 3] = a1, v1
+                window[_NEWEST + 4], window[_NEWEST + 5] = a2, v2
+                window[_NEWEST + 6], window[_NEWEST + 7] = a3, v3
+                if not self.ready:
+                    self._count += 1
+                    self.ready = self._count >= HISTORY_LEN
+                self.newest_grid_stamp_ns = stamp_ns
+                self._next_grid_ns = stamp_ns + SAMPLE_PERIOD_NS
+                self._last_stamp_ns = stamp_ns
+                self._last_angle = angle
+                self._last_velocity = velocity
+                return 1
             if -self.max_gap_ns <= step_ns <= 0:
                 self.dropped_out_of_order += 1
                 return -1
@@ -151,9 +176,10 @@ class KinematicsHistory:
         window[_NEWEST + 2], window[_NEWEST + 3] = a1, v1
         window[_NEWEST + 4], window[_NEWEST + 5] = a2, v2
         window[_NEWEST + 6], window[_NEWEST + 7] = a3, v3
-        if self._count < HISTORY_LEN:
+        if not self.ready:
             self._count += 1
-        self._newest_grid_ns = grid_ns
+            self.ready = self._count >= HISTORY_LEN
+        self.newest_grid_stamp_ns = grid_ns
 
     def _remember(self, stamp_ns: int, angle: list[float], velocity: list[float]) -> None:
         self._last_stamp_ns = stamp_ns

@@ -239,6 +239,17 @@ class ModelSwitch:
         self._continuous = True
         return self.source
 
+    def begin_steady_period(self) -> TorqueSource | None:
+        """:meth:`begin_period` when no switch is pending or blending, else None (no change).
+
+        The source returned is the output as it is (no blend): a caller can compute its torque
+        alone, without :meth:`torque_nm`.
+        """
+        if self._pending is not None or self._blend is not None:
+            return None
+        self._continuous = True
+        return self.source
+
     def torque_nm(self, kinematic_features: np.ndarray,
                   current_nm: np.ndarray | None = None) -> np.ndarray:
         """Return this period's torque (4,), N*m, before the slew stage, for (32,) features.

@@ -4,10 +4,11 @@ The torch module is used for training and batch inference; :class:`NumpyEcn` eva
 weights in float64 numpy for single-sample control (no torch dispatch overhead on the hot path).
 Outputs are normalized torques in [-1, 1]; multiply by ``max_torque_nm`` for N*m.
 
-Single-sample control uses :meth:`NumpyEcn.forward_one`: the same BLAS product (``np.dot``
+Single-sample control uses :meth:`NumpyEcn.forward_one`: the same BLAS product (``ndarray.dot``
 into a buffer calls the same gemv as ``@``; tested bitwise), bias add, ReLU and tanh as
 :meth:`NumpyEcn.__call__`, written into buffers made once, with the least call overhead numpy
-offers (positional ``out``, a 0-d zero). Plain Python is no alternative for the layers: a
+offers (the ``dot`` method rather than the dispatching ``np.dot`` function, positional
+``out``, a 0-d zero). Plain Python is no alternative for the layers: a
 64 x 64 product is 4096 multiply-adds, hundreds of microseconds in the interpreter, and a
 different summation order than BLAS.
 """
@@ -92,20 +93,20 @@ class NumpyEcn:
         return x
 
     def forward_one(self, features: np.ndarray) -> np.ndarray:
-        """Map one (33,) float64 feature vector to (4,) normalized torques, allocation-free.
+        """Map one (33,) float64 feature array to (4,) normalized torques, allocation-free.
 
         Bit-identical to :meth:`__call__` on the same vector. The result is a buffer of this
         object, overwritten by the next call: copy it to keep it.
         """
-        dot, add, relu, zero = np.dot, np.add, np.maximum, self._zero
+        add, relu, zero = np.add, np.maximum, self._zero
         x = features
         for w_t, b, out in self._hidden_layers:
-            dot(x, w_t, out)
+            x.dot(w_t, out)  # the method: np.dot's array-function dispatch costs ~0.5 us
             add(out, b, out)
             relu(out, zero, out=out)
             x = out
         w_t, b, out = self._output_layer
-        dot(x, w_t, out)
+        x.dot(w_t, out)
         add(out, b, out)
         return np.tanh(out, out)
 

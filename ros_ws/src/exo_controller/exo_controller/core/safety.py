@@ -62,15 +62,16 @@ class DelayLine:
         if delay_s < 0:
             raise ValueError(f'delay must be >= 0 s, found {delay_s}')
         self.delay_ns = int(round(delay_s * 1e9))
-        self._items: deque = deque()
+        #: the queue, oldest first; read it, change it through the methods
+        self.items: deque = deque()
 
     def push(self, stamp_ns: int, value) -> None:
         """Queue ``value`` computed at ``stamp_ns``."""
-        self._items.append((int(stamp_ns), value))
+        self.items.append((int(stamp_ns), value))
 
     def pop_due(self, now_ns: int):
         """Return the newest item due at ``now_ns`` (older due items are discarded), or None."""
-        items = self._items
+        items = self.items
         due = None
         while items and items[0][0] + self.delay_ns <= now_ns:
             due = items.popleft()
@@ -78,4 +79,4 @@ class DelayLine:
 
     def clear(self) -> None:
         """Drop everything queued."""
-        self._items.clear()
+        self.items.clear()
