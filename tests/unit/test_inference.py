@@ -80,3 +80,35 @@ def test_torque_delay_is_a_shift():
     assert inference.delay_samples(0.05) == 5 and inference.delay_samples(0.15) == 15
     with pytest.raises(ValueError):
         inference.delay_samples(-0.01)
+
+
+def test_forward_is_numpy_ecn_bit_for_bit_and_torch_to_rounding(model):
+    trial = synthetic_trial('S02', 1.8, duration_s=3.0, seed=5)
+    features = build_feature_windows(trial.angle_rad, trial.velocity_rad_s, DEFAULT_DELAY_S)
+    fast = inference.forward_normalized(model.numpy_net, features)
+    np.testing.assert_array_equal(fast, model.numpy_net(features))
+    with torch.no_grad():
+        module = model.network(torch.from_numpy(features)).numpy()
+    np.testing.assert_allclose(fast, module, rtol=0, atol=1e-13)
+    assert np.any(fast != 0) and np.all(np.abs(fast) < 1)
+
+
+def test_predict_equals_the_plain_numpy_pipeline(model):
+    """NumpyEcn call, clamp, zeroed bad windows, warm-up fill: the same bits."""
+    from exo_controller.core.features import HISTORY_LEN, sample_in_range
+    from exo_controller.core.safety import clamp_torque
+    trial = synthetic_trial('S03', 1.2, duration_s=2.0, seed=6)
+    angle, velocity = trial.angle_rad.copy(), trial.velocity_rad_s.copy()
+    angle[40, 1] = np.inf
+    velocity[90, 2] = -45.0
+    ok = np.array([sample_in_range(a, v) for a, v in zip(angle, velocity)])
+    features = build_feature_windows(np.where(ok[:, None], angle, 0.0),
+                                     np.where(ok[:, None], velocity, 0.0), DEFAULT_DELAY_S)
+    expected = clamp_torque(model.numpy_net(features) * model.max_torque_nm,
+                            model.max_torque_nm)
+    for bad in np.flatnonzero(~ok):
+        expected[bad:bad + HISTORY_LEN] = 0.0
+    expected[:HISTORY_LEN - 1] = np.nan
+    np.testing.assert_array_equal(inference.samples_in_range(angle, velocity), ok)
+    np.testing.assert_array_equal(inference.predict_torque_nm_arrays(model, angle, velocity),
+                                  expected)

@@ -8,7 +8,8 @@ import torch
 from safetensors.torch import save_file
 
 from exo_controller.core.errors import ModelError
-from exo_controller.core.model_io import CARD_FILE, WEIGHTS_FILE, load_model, save_model
+from exo_controller.core.model_io import (CARD_FILE, expected_tensor_shapes, WEIGHTS_FILE,
+                                          load_model, save_model)
 from exo_controller.core.network import EcnMlp, NumpyEcn, make_network
 
 
@@ -49,6 +50,27 @@ def test_round_trip(tmp_path):
     with torch.no_grad():
         ref = make_network(0)(torch.from_numpy(x[None]))[0].numpy()
     np.testing.assert_allclose(model.numpy_net(x), ref, atol=1e-12)
+
+
+def test_shapes_from_the_architecture_are_the_modules():
+    assert expected_tensor_shapes() == {k: tuple(v.shape)
+                                        for k, v in EcnMlp().state_dict().items()}
+
+
+def test_torch_module_is_made_on_first_use_with_the_loaded_weights(tmp_path):
+    model = load_model(_save(tmp_path, seed=4))
+    assert 'network' not in vars(model)  # loading made no torch module
+    network = model.network
+    assert model.network is network and not network.training
+    reference = make_network(4).state_dict()
+    for key, tensor in network.state_dict().items():
+        assert tensor.dtype == torch.float64
+        assert torch.equal(tensor, reference[key])
+        np.testing.assert_array_equal(model.tensors[key], reference[key].numpy())
+    x = np.random.default_rng(2).normal(size=(5, 33))
+    with torch.no_grad():
+        np.testing.assert_allclose(model.numpy_net(x), network(torch.from_numpy(x)).numpy(),
+                                   rtol=0, atol=1e-13)
 
 
 def test_name_lookup_in_models_dir(tmp_path):

@@ -12,7 +12,13 @@ the study steps ``bag-classes``, ``delay-input``, ``doc-tables``, ``card-metrics
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+# Set before numpy is imported (OpenBLAS reads it when it loads): the commands' matrices are
+# small (a trial's (N, 64) layers), where a thread per core is slower than one and contends
+# with other processes. An explicit setting in the environment wins.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 
 def build_parser() -> argparse.ArgumentParser:

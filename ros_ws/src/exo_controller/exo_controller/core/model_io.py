@@ -5,23 +5,33 @@ written and read by :mod:`exo_controller.core.mlp_folder`. Loading validates the
 the code: feature layout, joint names, rates, history length, architecture, maximum torque,
 tensor names and shapes, the weights digest and finiteness; any difference raises
 :class:`~exo_controller.core.errors.ModelError` naming the file and the field.
+
+Loading needs no torch: shapes are checked against
+:data:`~exo_controller.core.network.ARCHITECTURE` and the numpy forward pass is built from the
+file's arrays. The torch module (:attr:`LoadedModel.network`, for training and saving) is made
+on first use, so a process that only evaluates or controls never imports torch (about 1.6 s
+CPU of start-up).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from exo_controller.core.errors import ModelError
 from exo_controller.core.features import (DEFAULT_DELAY_S, HISTORY_LEN, JOINT_NAMES,
                                           MAX_TORQUE_NM, SAMPLE_RATE_HZ, feature_names)
 from exo_controller.core.mlp_folder import (environment_versions, load_mlp_folder,
                                             MlpFolderSpec, require_equal, save_mlp_folder)
-from exo_controller.core.network import ARCHITECTURE, EcnMlp, NumpyEcn
+from exo_controller.core.network import ARCHITECTURE, NumpyEcn
+
+if TYPE_CHECKING:
+    from exo_controller.core.network import EcnMlp
 
 CARD_FILE = 'model_card.json'
 WEIGHTS_FILE = 'weights.safetensors'
@@ -52,14 +62,26 @@ class LoadedModel:
 
     :param path: the model folder.
     :param card: the parsed model card.
-    :param network: torch module in eval mode, float64.
+    :param tensors: the validated weights, float64 arrays by state-dict name.
     :param numpy_net: the same weights as a numpy forward pass.
     """
 
     path: Path
     card: dict
-    network: EcnMlp
-    numpy_net: NumpyEcn
+    tensors: dict[str, np.ndarray] = field(repr=False, compare=False)
+    numpy_net: NumpyEcn = field(repr=False)
+
+    @cached_property
+    def network(self) -> EcnMlp:
+        """The weights as a torch module in eval mode, float64 (imports torch; made once)."""
+        import torch
+
+        from exo_controller.core.network import EcnMlp
+        network = EcnMlp().double()
+        network.load_state_dict({k: torch.from_numpy(v.copy()).double()
+                                 for k, v in self.tensors.items()})
+        network.eval()
+        return network
 
     @property
     def name(self) -> str:
@@ -143,10 +165,23 @@ def load_model(model: str | os.PathLike, models_dir: str | os.PathLike | None = 
     folder = resolve_model_path(str(model), models_dir)
     loaded = load_mlp_folder(folder, FOLDER_SPEC, check_card=_check_card,
                              check_tensors=_check_tensors)
-    network = EcnMlp().double()
-    network.load_state_dict({k: torch.from_numpy(v).double() for k, v in loaded.tensors.items()})
-    network.eval()
-    return LoadedModel(folder, loaded.card, network, NumpyEcn(network.state_dict()))
+    tensors = {k: np.asarray(v, dtype=np.float64) for k, v in loaded.tensors.items()}
+    return LoadedModel(folder, loaded.card, tensors, NumpyEcn(tensors))
+
+
+def expected_tensor_shapes(architecture: dict = ARCHITECTURE) -> dict[str, tuple[int, ...]]:
+    """State-dict name -> shape of the network ``architecture`` describes.
+
+    The Linear layers sit at even positions of the module's Sequential (``net.0``, ``net.2``,
+    ...), each with a (out, in) weight and an (out,) bias.
+    """
+    widths = [architecture['input_dim'], *architecture['hidden_sizes'],
+              architecture['output_dim']]
+    shapes: dict[str, tuple[int, ...]] = {}
+    for k, (n_in, n_out) in enumerate(zip(widths[:-1], widths[1:])):
+        shapes[f'net.{2 * k}.weight'] = (int(n_out), int(n_in))
+        shapes[f'net.{2 * k}.bias'] = (int(n_out),)
+    return shapes
 
 
 def _check_card(card: dict, card_path: Path) -> None:
@@ -159,7 +194,7 @@ def _check_card(card: dict, card_path: Path) -> None:
 
 
 def _check_tensors(tensors: dict[str, np.ndarray], card: dict, weights_path: Path) -> None:
-    expected = {k: tuple(v.shape) for k, v in EcnMlp().state_dict().items()}
+    expected = expected_tensor_shapes()
     for key in sorted(set(expected) | set(tensors)):
         found = tuple(tensors[key].shape) if key in tensors else None
         if expected.get(key) != found:

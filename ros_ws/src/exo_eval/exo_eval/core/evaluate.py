@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator, Sequence
 
 import numpy as np
-import torch
 
 from exo_controller.core.errors import ModelError
 from exo_controller.core.features import DEFAULT_DELAY_S, SAMPLE_RATE_HZ
@@ -136,8 +135,9 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     (passed to ``on_skip`` and listed under ``skipped`` in metrics.json), so a partial model set
     still evaluates what it can; a forced model that is missing or any invalid model raises.
 
-    Runs torch with one thread for the duration (restored afterwards): the per-trial matrices
-    are small, and extra threads only contend with other processes.
+    The network runs in numpy (:func:`~exo_eval.core.inference.forward_normalized`); its
+    per-trial matrices are small, so the ``exo-eval`` command holds OpenBLAS to one thread
+    (:mod:`exo_eval.cli`), where extra threads would only contend with other processes.
 
     Torque delays (``delays_s``) shift the inferred torque (:func:`~exo_eval.core.inference.
     delay_torque`); the network's delay input stays at 0.025 s.
@@ -173,16 +173,10 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     elif model is not None:
         forced_name = library.forced(model).path.name
     result = EvaluationResult()
-    # small (N, 64) matrices: one thread is fastest and does not fight other processes
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        _evaluate_loop(trials, library, result, forced_name=forced_name, mismatch=mismatch,
-                       delays=delays, max_lag_s=max_lag_s, with_profiles=with_profiles,
-                       baselines=tuple(baselines), on_skip=on_skip,
-                       selector=selector, switch_blend_s=switch_blend_s)
-    finally:
-        torch.set_num_threads(threads)
+    _evaluate_loop(trials, library, result, forced_name=forced_name, mismatch=mismatch,
+                   delays=delays, max_lag_s=max_lag_s, with_profiles=with_profiles,
+                   baselines=tuple(baselines), on_skip=on_skip,
+                   selector=selector, switch_blend_s=switch_blend_s)
     return result
 
 

@@ -3,7 +3,8 @@
 Segmentation (paper Results: "we used the maximum hip flexion angle as the starting point of
 gait phase", since ground reaction forces are not available for every trial): per leg, a cycle
 runs from one maximum of the hip flexion angle to the next. Peaks are found with
-:func:`scipy.signal.find_peaks` using
+:func:`exo_eval.core.peaks.find_peaks` (scipy.signal's ``find_peaks`` semantics, without its
+import cost) using
 
 - a minimum distance of ``0.6 x`` the stride period, where the stride period is estimated from
   the cadence: the first peak of the autocorrelation of the (mean-removed) hip angle between
@@ -25,9 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import fft as sp_fft
-from scipy.signal import find_peaks
 
 from exo_controller.core.features import SAMPLE_RATE_HZ
+
+from exo_eval.core.peaks import find_peaks
 
 #: Points of a phase-normalized cycle (0..100 % in 1 % steps).
 N_PHASE_POINTS = 101
@@ -87,8 +89,8 @@ def detect_cycle_starts(hip_angle_rad: np.ndarray,
     low, high = np.percentile(x[finite], [5, 95])
     filled = np.where(finite, x, -np.inf)
     distance = max(1, int(MIN_DISTANCE_FRACTION * period_s * sample_rate_hz))
-    peaks, _ = find_peaks(filled, distance=distance,
-                          prominence=MIN_PROMINENCE_FRACTION * max(high - low, 1e-9))
+    peaks = find_peaks(filled, distance=distance,
+                       prominence=MIN_PROMINENCE_FRACTION * max(high - low, 1e-9))
     return peaks.astype(np.int64)
 
 

@@ -1,11 +1,10 @@
 """Vectorized batch ECN inference over a whole trial (the offline twin of the controller).
 
 :func:`predict_torque_nm` builds every 33-feature window of a 100 Hz trial with
-:func:`exo_controller.core.features.build_feature_windows`, runs the model's torch network once
-on the whole batch in float64 under ``torch.no_grad()``, scales by the model's max torque and
-clamps exactly as :func:`exo_controller.core.safety.clamp_torque`. The network's layers are
-applied as in-place ``addmm`` / activation calls (:func:`forward_normalized`), bit for bit the
-module's forward without its per-call dispatch and temporaries. For rows ``i >= 3`` the result
+:func:`exo_controller.core.features.build_feature_windows`, runs the model's weights once on
+the whole batch in float64 numpy (:func:`forward_normalized`, the arithmetic of
+:class:`~exo_controller.core.network.NumpyEcn`; no torch), scales by the model's max torque and
+clamps exactly as :func:`exo_controller.core.safety.clamp_torque`. For rows ``i >= 3`` the result
 equals what :meth:`exo_controller.core.controller.EcnController.step` returns for the same
 samples fed one by one at 100 Hz (tested to 1e-9), including the zero torque the controller
 commands for 4 samples after a non-finite or out-of-range kinematics sample.
@@ -27,13 +26,12 @@ Two different delays (do not confuse them):
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from exo_controller.core.features import (ANGLE_LIMITS_RAD, DEFAULT_DELAY_S, HISTORY_LEN,
                                           JOINT_NAMES, SAMPLE_RATE_HZ, VELOCITY_LIMIT_RAD_S,
                                           build_feature_windows)
 from exo_controller.core.model_io import LoadedModel
-from exo_controller.core.network import EcnMlp
+from exo_controller.core.network import NumpyEcn
 from exo_controller.core.safety import clamp_torque
 
 from exo_eval.core.trial import Trial
@@ -56,46 +54,24 @@ def samples_in_range(angle_rad: np.ndarray, velocity_rad_s: np.ndarray) -> np.nd
     return ok.all(axis=1)
 
 
-def _layers(network: torch.nn.Module) -> list[tuple[torch.Tensor, torch.Tensor, str]] | None:
-    """(weight, bias, activation) per Linear of an EcnMlp-shaped Sequential, else None."""
-    seq = getattr(network, 'net', None)
-    if type(network).forward is not EcnMlp.forward or not isinstance(seq, torch.nn.Sequential):
-        return None
-    modules = list(seq)
-    if len(modules) % 2:
-        return None
-    layers = []
-    for linear, act in zip(modules[0::2], modules[1::2]):
-        if type(linear) is not torch.nn.Linear or linear.bias is None or \
-                type(act) not in (torch.nn.ReLU, torch.nn.Tanh):
-            return None
-        layers.append((linear.weight, linear.bias,
-                       'relu' if type(act) is torch.nn.ReLU else 'tanh'))
-    return layers
+def forward_normalized(numpy_net: NumpyEcn, features: np.ndarray) -> np.ndarray:
+    """Return the network's (B, 4) normalized torques for (B, 33) float64 features.
 
-
-def forward_normalized(network: torch.nn.Module, features: np.ndarray) -> np.ndarray:
-    """Return the network's (B, 4) normalized torques for (B, 33) float64 features (no_grad).
-
-    An :class:`~exo_controller.core.network.EcnMlp` runs as ``addmm(bias, x, weight.T)``
-    followed by in-place ReLU/tanh per layer: the same ATen kernels ``nn.Linear`` calls for a
-    2-D input, so the result equals ``network(features)`` bit for bit (tested), minus the
-    module dispatch and one temporary per activation. Other modules are called as they are.
+    The arithmetic of :meth:`~exo_controller.core.network.NumpyEcn.__call__` (``x @ w.T``, bias
+    add, ReLU / tanh; equal bit for bit, tested) with the bias and activations applied in place,
+    so each layer allocates one array. Within about 1e-15 of the torch module's output (a
+    different BLAS).
     """
-    x = torch.from_numpy(features)
-    with torch.no_grad():
-        layers = _layers(network)
-        if layers is None or x.dtype != torch.float64 or x.dim() != 2:
-            return network(x).numpy()
-        for weight, bias, act in layers:
-            if weight.dtype != x.dtype:
-                return network(torch.from_numpy(features)).numpy()
-            x = torch.addmm(bias, x, weight.t())
-            if act == 'relu':
-                x.relu_()
-            else:
-                x.tanh_()
-    return x.numpy()
+    x = np.asarray(features, dtype=np.float64)
+    last = len(numpy_net.weights) - 1
+    for k, (weight, bias) in enumerate(zip(numpy_net.weights, numpy_net.biases)):
+        x = x @ weight.T
+        x += bias
+        if k == last:
+            np.tanh(x, out=x)
+        else:
+            np.maximum(x, 0.0, out=x)
+    return x
 
 
 def history_invalid(ok: np.ndarray) -> np.ndarray:
@@ -129,7 +105,7 @@ def predict_torque_nm_arrays(model: LoadedModel, angle_rad: np.ndarray,
         angle = np.where(ok[:, None], angle, 0.0)
         velocity = np.where(ok[:, None], velocity, 0.0)
     features = build_feature_windows(angle, velocity, network_delay_s)
-    normalized = forward_normalized(model.network, features)
+    normalized = forward_normalized(model.numpy_net, features)
     max_torque = model.max_torque_nm
     normalized *= max_torque
     torque = clamp_torque(normalized, max_torque)
