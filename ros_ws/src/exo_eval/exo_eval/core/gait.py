@@ -25,10 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import fft as sp_fft
 
 from exo_controller.core.features import SAMPLE_RATE_HZ
 
+from exo_eval.core.fft_length import next_fast_len_real
 from exo_eval.core.peaks import find_peaks
 
 #: Points of a phase-normalized cycle (0..100 % in 1 % steps).
@@ -57,9 +57,9 @@ def estimate_stride_period_s(hip_angle_rad: np.ndarray,
         return FALLBACK_STRIDE_S
     x = np.where(finite, x - x[finite].mean(), 0.0)
     n = x.size
-    nfft = sp_fft.next_fast_len(2 * n - 1, real=True)
-    spec = sp_fft.rfft(x, nfft)
-    ac = sp_fft.irfft(spec * np.conj(spec), nfft)[:n]
+    nfft = next_fast_len_real(2 * n - 1)
+    spec = np.fft.rfft(x, nfft)
+    ac = np.fft.irfft(spec * np.conj(spec), nfft)[:n]
     if not ac[0] > 0:
         return FALLBACK_STRIDE_S
     # unbiased normalization so long lags are not penalized

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy import fft as sp_fft
 
 from exo_controller.core.features import HISTORY_LEN, JOINT_NAMES, SAMPLE_RATE_HZ
 
 from exo_eval.core.errors import ExoEvalError
+from exo_eval.core.fft_length import next_fast_len_real
 from exo_eval.core.inference import delay_samples, history_invalid, samples_in_range
 from exo_eval.core.trial import Trial
 
@@ -172,20 +172,20 @@ def lagged_sums(*, reference: np.ndarray, predicted: np.ndarray, max_lag: int,
         raise ValueError(f'max_lag must be >= 0, found {max_lag}')
     n = shape[-1]
     n_lags = 2 * max_lag + 1
-    nfft = sp_fft.next_fast_len(n + max_lag + 1, real=True)
+    nfft = next_fast_len_real(n + max_lag + 1)
     x, mx = _shifted(ref, center_axes)
     y, my = _shifted(pred, center_axes)
     run_x, ax, bx = _single_run(mx)
     run_y, ay, by = _single_run(my)
     if run_x.all() and run_y.all():
         # spectra at each input's own shape (a broadcast reference is transformed once)
-        fx = sp_fft.rfft(x, nfft, axis=-1)
-        fy = sp_fft.rfft(y, nfft, axis=-1)
+        fx = np.fft.rfft(x, nfft, axis=-1)
+        fy = np.fft.rfft(y, nfft, axis=-1)
         if fy.shape[:-1] == shape[:-1]:
             fy *= np.conj(fx)
         else:
             fy = np.conj(fx) * fy
-        full = sp_fft.irfft(fy, nfft, axis=-1, overwrite_x=True)
+        full = np.fft.irfft(fy, nfft, axis=-1)
         sums = np.empty((6,) + shape[:-1] + (n_lags,))
         sums[5, ..., :max_lag] = full[..., nfft - max_lag:]
         sums[5, ..., max_lag:] = full[..., :max_lag + 1]
@@ -271,8 +271,8 @@ def _interval_sums(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nda
 def _sums_fft(x: np.ndarray, mx: np.ndarray, y: np.ndarray, my: np.ndarray, max_lag: int,
               nfft: int) -> np.ndarray:
     """Lagged sums of (..., N) signals with arbitrary masks, all six from FFT correlations."""
-    fx = sp_fft.rfft(np.stack([mx.astype(np.float64), x, x * x]), nfft, axis=-1)
-    fy = sp_fft.rfft(np.stack([my.astype(np.float64), y, y * y]), nfft, axis=-1)
+    fx = np.fft.rfft(np.stack([mx.astype(np.float64), x, x * x]), nfft, axis=-1)
+    fy = np.fft.rfft(np.stack([my.astype(np.float64), y, y * y]), nfft, axis=-1)
     cfx = np.conj(fx)
     shape = np.broadcast_shapes(fx.shape[1:], fy.shape[1:])
     products = np.empty((6,) + shape, dtype=np.complex128)
@@ -280,7 +280,7 @@ def _sums_fft(x: np.ndarray, mx: np.ndarray, y: np.ndarray, my: np.ndarray, max_
     for out, (i, j) in enumerate(((0, 0), (1, 0), (0, 1), (2, 0), (0, 2), (1, 1))):
         # (n, sum x, sum y, sum x^2, sum y^2, sum xy)
         np.multiply(cfx[i], fy[j], out=products[out])
-    full = sp_fft.irfft(products, nfft, axis=-1, overwrite_x=True)
+    full = np.fft.irfft(products, nfft, axis=-1)
     sums = np.concatenate([full[..., nfft - max_lag:], full[..., :max_lag + 1]], axis=-1)
     sums[0] = np.round(sums[0])
     return sums
