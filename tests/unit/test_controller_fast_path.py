@@ -1,5 +1,7 @@
 """The step's common-case path commands exactly what the general path commands."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -62,7 +64,7 @@ def test_common_path_equals_general_path_across_reconfiguration():
     base = ControllerConfig(switch_blend_s=0.2)
 
     def change(**kwargs):
-        return lambda ctrl: ctrl.reconfigure(ControllerConfig(**{**base.__dict__, **kwargs}))
+        return lambda ctrl: ctrl.reconfigure(replace(base, **kwargs))
 
     events = {
         30: change(delay_s=0.05),                         # a blend: the general path runs
@@ -87,7 +89,7 @@ def test_plain_callable_policy_and_clamp_on_the_common_path():
     assert np.count_nonzero(np.abs(torques) == 50.0) > 10
 
 
-def test_each_command_owns_its_torque_array(policy=None):
+def test_each_command_owns_its_torque_array():
     net = NumpyEcn(make_network(7).state_dict())
     ctrl = EcnController(net)
     inputs = make_inputs('grid_100hz')
