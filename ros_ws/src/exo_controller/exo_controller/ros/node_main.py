@@ -203,9 +203,16 @@ def run_node(name: str, make_node: Callable[[], N],
         except Exception:
             # the signal shut the context down while a callback ran or the spinner waited:
             # its handles are then invalid; that is the shutdown, not an error
-            if rclpy.ok():
+            # a SIGINT that did so raises its KeyboardInterrupt at the first function call
+            # after the error: rclpy.ok() here
+            try:
+                up = rclpy.ok()
+            except KeyboardInterrupt:
+                up, ended_by = False, 'SIGINT'
+            else:
+                ended_by = 'shutdown (SIGTERM or SIGINT)'
+            if up:
                 raise
-            ended_by = 'shutdown (SIGTERM or SIGINT)'
     finally:
         try:
             if at_exit is not None:
