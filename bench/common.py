@@ -43,7 +43,7 @@ def save_test_model(folder: Path, seed: int = 11, name: str = 'ecn_bench',
                     terrain: str = 'level') -> Path:
     """Save an untrained network of the shipped architecture (timing ignores the weights)."""
     from exo_controller.core.model_io import save_model
-    from exo_controller.core.network import make_network
+    from exo_controller.core.ecn_torch import make_network
     return save_model(folder, make_network(seed), name=name, terrain=terrain,
                       training={'note': 'benchmark network, untrained'})
 

@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import MODEL_NAMES, save_model
-from exo_controller.core.network import make_network
 
 from exo_eval.core.evaluate import DEFAULT_DELAYS_S, evaluate_trials
 from exo_eval.core.synthetic import paper_conditions, synthetic_trial

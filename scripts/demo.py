@@ -32,7 +32,7 @@ def choose_models(out: Path) -> tuple[Path, bool]:
     if (shipped / 'ecn_level' / 'model_card.json').is_file():
         return shipped, True
     from exo_controller.core.model_io import save_model
-    from exo_controller.core.network import make_network
+    from exo_controller.core.ecn_torch import make_network
     folder = out / 'untrained_models'
     save_model(folder / 'ecn_level', make_network(0), name='ecn_level', terrain='level',
                training={'note': 'UNTRAINED seeded network (make demo without models/): '

@@ -16,7 +16,7 @@ from helpers.ros_env import DomainLease  # noqa: E402
 def untrained_models_dir(tmp_path_factory) -> Path:
     """A models folder holding one untrained network under the contract name ``ecn_level``."""
     from exo_controller.core.model_io import save_model
-    from exo_controller.core.network import make_network
+    from exo_controller.core.ecn_torch import make_network
     folder = tmp_path_factory.mktemp('untrained') / 'models'
     save_model(folder / 'ecn_level', make_network(3), name='ecn_level', terrain='level',
                training={'command': 'pytest'}, description='test network')

@@ -25,7 +25,7 @@ from exo_eval.pipeline import (PipelineRun, recorder_counts, run_pipeline,  # no
 def make_inputs(folder: Path, *, duration_s: float = 8.0, seed: int = 7) -> tuple[Path, Path]:
     """A synthetic trial bag and a test network saved as ``models/ecn_level``."""
     from exo_controller.core.model_io import save_model
-    from exo_controller.core.network import make_network
+    from exo_controller.core.ecn_torch import make_network
     from exo_eval.core.bags import write_trial
     from exo_eval.core.synthetic import synthetic_trial
 

@@ -12,9 +12,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from exo_controller.core.controller import ControllerConfig, EcnController, JointSample
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 from exo_controller.core.stamps import stamp_to_ns
 from helpers.kinematics import schwartz_kinematics
 from helpers.messages import joint_state

@@ -28,9 +28,9 @@ from safetensors.torch import load_file, save_file
 from sensor_msgs.msg import JointState
 
 from exo_controller.core.controller import ControllerConfig, EcnController, JointSample
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 from helpers.kinematics import schwartz_kinematics
 from helpers.messages import joint_state, stamp_ns_of
 from helpers.ros_env import DomainLease, NodeProcess, ros_env, wait_until

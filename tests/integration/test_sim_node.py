@@ -17,8 +17,8 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import save_model
-from exo_controller.core.network import make_network
 from helpers.messages import stamp_ns_of
 from helpers.ros_env import NodeProcess, ros_env, wait_for_publishers, wait_until
 

@@ -10,10 +10,10 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.errors import ConfigError, ModelError
 from exo_controller.core.features import JOINT_NAMES
 from exo_controller.core.model_io import save_model
-from exo_controller.core.network import make_network
 from exo_controller.core.ecn_params import ECN_NODE_SPEC
 from exo_controller.ros.ecn_node import EcnNode, RELIABLE_DEPTH
 from exo_controller.ros.node_main import set_process_scheduling

@@ -15,8 +15,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 import yaml
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import save_model
-from exo_controller.core.network import make_network
 from exo_controller.ros.ecn_node import EcnNode
 from exo_eval.core.bags import write_trial
 from exo_eval.core.errors import InputFileError

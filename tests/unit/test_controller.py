@@ -5,10 +5,11 @@ import pytest
 
 from exo_controller.core.controller import (ControllerConfig, EcnController, JointSample,
                                             Status)
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.errors import ConfigError
 from exo_controller.core.features import build_feature_windows
 from exo_controller.core.joint_map import JointMapper
-from exo_controller.core.network import NumpyEcn, make_network
+from exo_controller.core.network import NumpyEcn
 from exo_controller.core.safety import DelayLine, clamp_torque, slew_limit
 
 MS = 1_000_000

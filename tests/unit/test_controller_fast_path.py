@@ -8,7 +8,8 @@ import pytest
 from fixtures.controller_reference import make_inputs, make_policy
 from exo_controller.core.controller import (ControllerConfig, EcnController, JointSample,
                                             Status, TorqueCommand)
-from exo_controller.core.network import make_network, NumpyEcn
+from exo_controller.core.ecn_torch import make_network
+from exo_controller.core.network import NumpyEcn
 
 MS = 1_000_000
 

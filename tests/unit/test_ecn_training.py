@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.features import build_features, DEFAULT_DELAY_S, N_FEATURES
 from exo_controller.core.model_io import load_model
-from exo_controller.core.network import make_network
 from exo_sim.cli import main
 from exo_sim.core.ecn.dataset import (collect_episode, draw_episode_specs, EpisodeSpec,
                                       lowpass, mirror, segment_samples)

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 
 from exo_eval import cli
 from exo_eval.core import (conditions, document, errors, evaluate as ev, metrics, records,

@@ -4,17 +4,23 @@ A fresh interpreter (so earlier tests' imports do not count) builds the command'
 imports the modules its run uses and reads a plain trial bag: rosbags (whose type store alone
 is a noticeable share of a short command's start-up) and matplotlib (figures are optional)
 stay unimported, and :mod:`exo_eval.core.normative` does not pull scipy.interpolate in until a
-spline is fitted.
+spline is fitted. The whole command, run on two sample bags with the shipped models, the
+mismatch pairs and the baselines, imports neither torch (models load as numpy arrays and the
+network runs in numpy) nor scipy.signal (gait's peak finding is numpy), and runs OpenBLAS on
+one thread.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-SAMPLE_BAG = Path(__file__).resolve().parents[2] / 'data' / 'samples' / 'SCHWARTZ_level_1.2'
+REPO = Path(__file__).resolve().parents[2]
+SAMPLE_BAG = REPO / 'data' / 'samples' / 'SCHWARTZ_level_1.2'
 
 PROBE = """
 import json, sys
@@ -54,3 +60,28 @@ print(json.dumps({'before': before, 'after': 'scipy.interpolate' in sys.modules,
 """
     found = _run(code)
     assert found == {'before': False, 'after': True, 'value': 1.0}
+
+
+def test_evaluate_command_imports_neither_torch_nor_scipy_signal(tmp_path: Path) -> None:
+    bags = tmp_path / 'bags'
+    bags.mkdir()
+    for name in ('SCHWARTZ_level_0.9', 'SCHWARTZ_level_1.2'):
+        shutil.copytree(REPO / 'data' / 'samples' / name, bags / name)
+    code = """
+import json, os, sys
+from exo_eval import cli
+rc = cli.main(sys.argv[1:])
+print(json.dumps({'rc': rc, 'blas_threads': os.environ.get('OPENBLAS_NUM_THREADS'),
+                  'loaded': sorted(m for m in sys.modules
+                                   if m.split('.')[0] == 'torch' or m == 'scipy.signal')}))
+"""
+    out = tmp_path / 'out'
+    env = {k: v for k, v in os.environ.items() if k != 'OPENBLAS_NUM_THREADS'}
+    proc = subprocess.run([sys.executable, '-c', code, 'evaluate', '--bags', str(bags),
+                           '--models', str(REPO / 'models'), '--mismatch', '--baselines',
+                           '--no-figures', '--quiet', '--out', str(out)],
+                          capture_output=True, text=True, check=True, env=env)
+    found = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert found == {'rc': 0, 'blas_threads': '1', 'loaded': []}
+    document = json.loads((out / 'metrics.json').read_text())
+    assert len(document['trials']) > 0

@@ -7,8 +7,8 @@ import torch
 from exo_controller.core.controller import ControllerConfig, EcnController, JointSample
 from exo_controller.core.features import (DEFAULT_DELAY_S, SAMPLE_PERIOD_NS,
                                           build_feature_windows)
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 
 from exo_eval.core import inference
 from exo_eval.core.synthetic import synthetic_trial

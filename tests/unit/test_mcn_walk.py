@@ -122,7 +122,7 @@ def test_bad_mcn_folder_exits_2_naming_the_file(tmp_path, capsys):
 
 def test_mcn_walk_with_an_ecn_applies_exo_torque(tmp_path):
     from exo_controller.core.model_io import save_model
-    from exo_controller.core.network import make_network
+    from exo_controller.core.ecn_torch import make_network
     ecn = save_model(tmp_path / 'ecn_test', make_network(2), name='ecn_test', terrain='level',
                      training={'note': 'test network, untrained'})
     out = tmp_path / 'walk'

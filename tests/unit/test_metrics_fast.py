@@ -6,7 +6,8 @@
   a per-delay, per-column brute force with ``np.corrcoef`` and :func:`metrics.power_stats` on
   explicitly concatenated samples: coefficients and powers within 1e-12, lags, counts and
   coverage exactly;
-- :func:`exo_eval.core.inference.forward_normalized` against the torch module: bit for bit.
+- :func:`exo_eval.core.inference.forward_normalized` against the numpy network's call: bit for
+  bit (and the torch module within 1e-13).
 """
 
 import dataclasses
@@ -16,9 +17,9 @@ import pytest
 import torch
 from scipy.ndimage import gaussian_filter1d
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.features import build_feature_windows, HISTORY_LEN, sample_in_range
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 from exo_controller.core.safety import clamp_torque
 
 from exo_eval.core import inference, metrics
@@ -207,14 +208,16 @@ def test_batch_arrays_equal_brute_force(model, nan_run):
 def test_forward_is_the_module_bit_for_bit(model):
     trial = synthetic_trial('S02', 1.8, duration_s=3.0, seed=5)
     features = build_feature_windows(trial.angle_rad, trial.velocity_rad_s, 0.025)
+    np.testing.assert_array_equal(inference.forward_normalized(model.numpy_net, features),
+                                  model.numpy_net(features))
     with torch.no_grad():
-        expected = model.network(torch.from_numpy(features)).numpy()
-    np.testing.assert_array_equal(inference.forward_normalized(model.network, features),
-                                  expected)
+        module = model.network(torch.from_numpy(features)).numpy()
+    np.testing.assert_allclose(inference.forward_normalized(model.numpy_net, features), module,
+                               rtol=0, atol=1e-13)
 
 
 def test_predict_equals_the_plain_pipeline(model):
-    """Module call, clamp, zeroed bad windows, warm-up fill: the same bits."""
+    """Numpy network call, clamp, zeroed bad windows, warm-up fill: the same bits."""
     trial = synthetic_trial('S03', 1.2, duration_s=2.0, seed=6)
     angle, velocity = trial.angle_rad.copy(), trial.velocity_rad_s.copy()
     angle[40, 1] = np.inf
@@ -222,8 +225,7 @@ def test_predict_equals_the_plain_pipeline(model):
     ok = np.array([sample_in_range(a, v) for a, v in zip(angle, velocity)])
     features = build_feature_windows(np.where(ok[:, None], angle, 0.0),
                                      np.where(ok[:, None], velocity, 0.0), 0.025)
-    with torch.no_grad():
-        normalized = model.network(torch.from_numpy(features)).numpy()
+    normalized = model.numpy_net(features)
     expected = clamp_torque(normalized * model.max_torque_nm, model.max_torque_nm)
     for bad in np.flatnonzero(~ok):
         expected[bad:bad + HISTORY_LEN] = 0.0

@@ -11,8 +11,8 @@ import pytest
 from exo_controller.core.errors import ModelError
 from exo_controller.core.mlp_folder import environment_versions, load_mlp_folder, \
     MlpFolderSpec, save_mlp_folder, SHA256_FIELD, UnverifiedWeightsWarning
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 from exo_controller.core.terrain_selector import TerrainSelector
 from exo_sim.core.errors import ExoSimError, McnFileError, PolicyFileError
 from exo_sim.core.mcn.myoleg_mcn import load_myoleg_mcn

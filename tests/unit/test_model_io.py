@@ -10,7 +10,8 @@ from safetensors.torch import save_file
 from exo_controller.core.errors import ModelError
 from exo_controller.core.model_io import (CARD_FILE, expected_tensor_shapes, WEIGHTS_FILE,
                                           load_model, save_model)
-from exo_controller.core.network import EcnMlp, NumpyEcn, make_network
+from exo_controller.core.ecn_torch import EcnMlp, make_network
+from exo_controller.core.network import NumpyEcn
 
 
 def _save(tmp_path, seed=0):

@@ -154,7 +154,8 @@ def test_walk_table_rows_do_not_depend_on_the_workers():
 
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
 def test_ecn_episodes_do_not_depend_on_the_workers():
-    from exo_controller.core.network import make_network, NumpyEcn
+    from exo_controller.core.ecn_torch import make_network
+    from exo_controller.core.network import NumpyEcn
     from exo_sim.core.ecn.dataset import collect_episodes, draw_episode_specs
     policy = resolve_policy('')
     ecn = NumpyEcn(make_network(4).double().state_dict())

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import save_model
-from exo_controller.core.network import make_network
 from exo_sim.cli import main
 from exo_sim.core.walk.runner import default_policy_dir, resolve_policy, WalkConfig
 from exo_sim.core.walk.walk import run_walk

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from exo_controller.core import features as F
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.history import KinematicsHistory
-from exo_controller.core.network import make_network, NumpyEcn
+from exo_controller.core.network import NumpyEcn
 from exo_controller.core.safety import clamp_torque, clamp_torque_values
 
 MS = 1_000_000

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from exo_controller.core.ecn_torch import make_network
 from exo_controller.core.model_io import load_model, save_model
-from exo_controller.core.network import make_network
 from exo_eval.core.alignment import StreamAligner
 from exo_eval.core.bags import stamps_ns
 from exo_eval.core.errors import ExoEvalError

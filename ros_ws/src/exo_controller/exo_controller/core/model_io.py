@@ -31,7 +31,7 @@ from exo_controller.core.mlp_folder import (environment_versions, load_mlp_folde
 from exo_controller.core.network import ARCHITECTURE, NumpyEcn
 
 if TYPE_CHECKING:
-    from exo_controller.core.network import EcnMlp
+    from exo_controller.core.ecn_torch import EcnMlp
 
 CARD_FILE = 'model_card.json'
 WEIGHTS_FILE = 'weights.safetensors'
@@ -76,7 +76,7 @@ class LoadedModel:
         """The weights as a torch module in eval mode, float64 (imports torch; made once)."""
         import torch
 
-        from exo_controller.core.network import EcnMlp
+        from exo_controller.core.ecn_torch import EcnMlp
         network = EcnMlp().double()
         network.load_state_dict({k: torch.from_numpy(v.copy()).double()
                                  for k, v in self.tensors.items()})

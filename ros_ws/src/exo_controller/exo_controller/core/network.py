@@ -1,7 +1,10 @@
 """The ECN multilayer perceptron: 33 -> 64 -> 64 -> 64 -> 4, ReLU, tanh (paper Eq. 1).
 
-The torch module is used for training and batch inference; :class:`NumpyEcn` evaluates the same
-weights in float64 numpy for single-sample control (no torch dispatch overhead on the hot path).
+This module needs no torch: :data:`ARCHITECTURE` (what a model card must state, and the tensor
+shapes a model file must hold) and :class:`NumpyEcn`, the float64 numpy forward pass that
+control and evaluation run. The torch module of the same network, for training and saving, is
+:class:`exo_controller.core.ecn_torch.EcnMlp` (importing torch costs about 1.6 s CPU of a
+process's start-up, so it stays out of the processes that only run models).
 Outputs are normalized torques in [-1, 1]; multiply by ``max_torque_nm`` for N*m.
 
 Single-sample control uses :meth:`NumpyEcn.forward_one`: the same BLAS product (``ndarray.dot``
@@ -16,8 +19,6 @@ different summation order than BLAS.
 from __future__ import annotations
 
 import numpy as np
-import torch
-from torch import nn
 
 from exo_controller.core.features import N_FEATURES, N_JOINTS
 
@@ -31,42 +32,10 @@ ARCHITECTURE = {
 }
 
 
-class EcnMlp(nn.Module):
-    """ECN policy network ``a_e = pi(s_e)``.
-
-    Input (B, 33) features (see :mod:`exo_controller.core.features`); output (B, 4) normalized
-    torques in [-1, 1], joint order :data:`~exo_controller.core.features.JOINT_NAMES`.
-    """
-
-    def __init__(self) -> None:
-        super().__init__()
-        layers: list[nn.Module] = []
-        width = N_FEATURES
-        for hidden in HIDDEN_SIZES:
-            layers += [nn.Linear(width, hidden), nn.ReLU()]
-            width = hidden
-        layers += [nn.Linear(width, N_JOINTS), nn.Tanh()]
-        self.net = nn.Sequential(*layers)
-
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        """Map (B, 33) features to (B, 4) normalized torques."""
-        return self.net(features)
-
-
-def make_network(seed: int) -> EcnMlp:
-    """Return a freshly initialized network; weights depend only on ``seed``."""
-    generator_state = torch.random.get_rng_state()
-    torch.manual_seed(seed)
-    try:
-        return EcnMlp().double()
-    finally:
-        torch.random.set_rng_state(generator_state)
-
-
 class NumpyEcn:
-    """Float64 numpy forward pass of an :class:`EcnMlp`'s weights.
+    """Float64 numpy forward pass of an :class:`~exo_controller.core.ecn_torch.EcnMlp`'s weights.
 
-    :param state_dict: the module's ``state_dict()`` (tensors or arrays).
+    :param state_dict: the module's ``state_dict()`` (torch tensors) or the same names as arrays.
     """
 
     def __init__(self, state_dict: dict) -> None:
@@ -112,6 +81,6 @@ class NumpyEcn:
 
 
 def _to_numpy(value) -> np.ndarray:
-    if isinstance(value, torch.Tensor):
+    if hasattr(value, 'detach'):  # a torch tensor, converted without importing torch here
         return value.detach().cpu().double().numpy().copy()
     return np.asarray(value, dtype=np.float64).copy()

@@ -3,7 +3,7 @@
 :func:`exo_sim.core.ecn.training.train_ecn` trains the network of Eq. 2 for several seeds (the
 *teachers*, each fitted to noisy per-sample targets: simulated biological moments with contact
 transients). The *student* is a freshly initialized
-:class:`~exo_controller.core.network.EcnMlp` fitted, by mean squared error, to the teachers'
+:class:`~exo_controller.core.ecn_torch.EcnMlp` fitted, by mean squared error, to the teachers'
 mean output on states walked with that mean in the loop: the ensemble's function on the
 simulated states, without the label noise, in the shipped single-network format. Why and what
 it changes on real data: docs/ecn_training.md "Seed ensemble and distillation".
@@ -20,8 +20,8 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from exo_controller.core.ecn_torch import EcnMlp, make_network
 from exo_controller.core.features import MAX_TORQUE_NM
-from exo_controller.core.network import EcnMlp, make_network
 from exo_sim.core.ecn.dataset import collect_episode, draw_episode_specs, mirror
 from exo_sim.core.ecn.fit import fit_ecn, fold_scaler, InputScaler
 from exo_sim.core.errors import ConfigError

@@ -9,7 +9,7 @@ normalized torques (x 50 N*m, in [-1, 1]).
 Input scaling: the network is fitted on standardized inputs ((x - mean) / sd; the delay input
 is 0-0.15 s while velocities reach 10 rad/s) and :func:`fold_scaler` folds the scaling into the
 first linear layer, so the shipped network is the plain
-:class:`~exo_controller.core.network.EcnMlp` on raw features.
+:class:`~exo_controller.core.ecn_torch.EcnMlp` on raw features.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from exo_controller.core.ecn_torch import EcnMlp
 from exo_controller.core.features import MAX_TORQUE_NM
-from exo_controller.core.network import EcnMlp
 
 #: weight of the torque-magnitude penalty of Eq. 2
 W_REG = 0.01

@@ -25,7 +25,7 @@ states walked with it in the loop (:mod:`exo_sim.core.ecn.distill`). The student
 Input scaling: the network is trained on standardized inputs (the scaler of the first
 collection) and the scaling is folded into the first layer before saving
 (:mod:`exo_sim.core.ecn.fit`, which also holds the loss and the Adam fit), so the shipped
-network is the plain :class:`~exo_controller.core.network.EcnMlp` on raw features.
+network is the plain :class:`~exo_controller.core.ecn_torch.EcnMlp` on raw features.
 """
 
 from __future__ import annotations
@@ -40,10 +40,11 @@ from typing import Callable
 import numpy as np
 import torch
 
+from exo_controller.core.ecn_torch import EcnMlp, make_network
 from exo_controller.core.features import MAX_TORQUE_NM
 from exo_controller.core.mlp_folder import environment_versions, file_sha256
 from exo_controller.core.model_io import MODEL_NAMES, save_model
-from exo_controller.core.network import EcnMlp, make_network, NumpyEcn
+from exo_controller.core.network import NumpyEcn
 from exo_sim.core.ecn.dataset import (collect_episodes, draw_episode_specs, EpisodeData,
                                       mirror, TERRAIN_SLOPES_DEG)
 from exo_sim.core.ecn.distill import distill_ecn, DistillConfig, MeanEcn
