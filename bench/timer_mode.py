@@ -47,8 +47,8 @@ def run(windows: int = WINDOWS, window_s: float = WINDOW_S) -> dict:
 
     ``timer`` holds the headline node's figures, ``timer.normal_scheduling`` and
     ``timer.single`` the others' of the same call. The nodes are measured one after the other,
-    each alone with the probe: measured together, a normal-priority node preempted while it
-    hands a message to the probe's middleware delayed the real-time node's messages behind it.
+    each alone with the probe: measured together, the real-time node's messages reached the
+    probe late although it sent them on time (presumably a priority inversion in the middleware).
     """
     lease = DomainLease()
     tmp = Path(tempfile.mkdtemp(prefix='bench_timer_'))
