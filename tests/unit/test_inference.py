@@ -112,3 +112,14 @@ def test_predict_equals_the_plain_numpy_pipeline(model):
     np.testing.assert_array_equal(inference.samples_in_range(angle, velocity), ok)
     np.testing.assert_array_equal(inference.predict_torque_nm_arrays(model, angle, velocity),
                                   expected)
+
+
+def test_blas_threads_are_limited_and_restored():
+    from exo_eval.core import blas_threads
+    with blas_threads.limited(1):
+        inside = [get() for get, _ in blas_threads._controls]
+    after = [get() for get, _ in blas_threads._controls]
+    assert inside and all(n == 1 for n in inside)  # numpy's OpenBLAS was found
+    with blas_threads.limited(2):
+        assert [get() for get, _ in blas_threads._controls] == [2] * len(after)
+    assert [get() for get, _ in blas_threads._controls] == after

@@ -21,7 +21,7 @@ from exo_controller.core.features import DEFAULT_DELAY_S, SAMPLE_RATE_HZ
 from exo_controller.core.model_io import LoadedModel, load_model, resolve_model_path
 from exo_controller.core.terrain_selector import SELECTOR_NAME, TerrainSelector
 
-from exo_eval.core import metrics
+from exo_eval.core import blas_threads, metrics
 from exo_eval.core.auto_select import DEFAULT_SWITCH_BLEND_S, predict_auto_nm_arrays
 from exo_eval.core.baselines import BASELINE_NAMES, baseline_summary, predict_baseline_nm
 from exo_eval.core.conditions import AUTO_MODEL
@@ -135,9 +135,10 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     (passed to ``on_skip`` and listed under ``skipped`` in metrics.json), so a partial model set
     still evaluates what it can; a forced model that is missing or any invalid model raises.
 
-    The network runs in numpy (:func:`~exo_eval.core.inference.forward_normalized`); its
-    per-trial matrices are small, so the ``exo-eval`` command holds OpenBLAS to one thread
-    (:mod:`exo_eval.cli`), where extra threads would only contend with other processes.
+    The network runs in numpy (:func:`~exo_eval.core.inference.forward_normalized`) with
+    OpenBLAS on one thread for the duration (restored afterwards,
+    :func:`exo_eval.core.blas_threads.limited`): the per-trial matrices are small, and extra
+    threads only contend with other processes.
 
     Torque delays (``delays_s``) shift the inferred torque (:func:`~exo_eval.core.inference.
     delay_torque`); the network's delay input stays at 0.025 s.
@@ -173,10 +174,11 @@ def evaluate_trials(trials: Iterable[Trial], *, models_dir: str | Path,
     elif model is not None:
         forced_name = library.forced(model).path.name
     result = EvaluationResult()
-    _evaluate_loop(trials, library, result, forced_name=forced_name, mismatch=mismatch,
-                   delays=delays, max_lag_s=max_lag_s, with_profiles=with_profiles,
-                   baselines=tuple(baselines), on_skip=on_skip,
-                   selector=selector, switch_blend_s=switch_blend_s)
+    with blas_threads.limited(1):
+        _evaluate_loop(trials, library, result, forced_name=forced_name, mismatch=mismatch,
+                       delays=delays, max_lag_s=max_lag_s, with_profiles=with_profiles,
+                       baselines=tuple(baselines), on_skip=on_skip,
+                       selector=selector, switch_blend_s=switch_blend_s)
     return result
 
 
