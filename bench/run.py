@@ -210,7 +210,6 @@ def markdown(results: dict) -> str:
     lat_load = _load_cell(lat.get('load_average_1m'))
     tim_spread = tim.get('spread') or {}
     tim_load = _load_cell(tim.get('load_average_1m'))
-    tim_single = tim.get('single') or {}
     off = results.get('offline_detail') or {}
     sim = results.get('sim_detail') or {}
     rows = [
@@ -245,9 +244,7 @@ def markdown(results: dict) -> str:
         ('timer mode period mean / std / p99',
          f"{_fmt(tim.get('mean_period_ms'), '', 2)} / {_fmt(tim.get('std_period_ms'), '', 2)}"
          f" / {_fmt(tim.get('p99_period_ms'), ' ms', 2)}",
-         'p99 <= 10.5 ms', note('timer', f"100 Hz, live input; single-threaded executor in "
-                                         f"the same run: p99 "
-                                         f"{_fmt(tim_single.get('p99_period_ms'), ' ms', 2)}"),
+         'p99 <= 10.5 ms', note('timer', _timer_note(tim)),
          _mmm(tim_spread.get('p99_period_ms'), ' ms', 2, 'p99 '), tim_load),
         ('timer mode CPU (ecn_node process)', _fmt(tim.get('cpu_percent'), ' %'), '',
          note('timer', '% of one core'), _mmm(tim_spread.get('cpu_percent'), ' %', 1),
@@ -406,6 +403,23 @@ def _load_cell(load) -> str:
 def _measured_load(results: dict, name: str):
     """Load average recorded when benchmark ``name`` ended (results['measured'])."""
     return ((results.get('measured') or {}).get(name) or {}).get('load_average_1m')
+
+
+def _timer_note(tim: dict) -> str:
+    """How the headline timer node ran, and the other settings' p99 from the same run."""
+    normal = tim.get('normal_scheduling') or {}
+    single = tim.get('single') or {}
+    how = (f"realtime_priority {tim.get('realtime_priority')} (SCHED_FIFO"
+           f"{'' if tim.get('realtime_applied') else ': not permitted, ran normally'})"
+           if tim.get('realtime_priority') else 'default scheduling')
+    text = (f"100 Hz, live input, {how}; p99 as sent "
+            f"{_fmt(tim.get('p99_send_period_ms'), ' ms', 2)}")
+    if normal:
+        text += (f"; default scheduling (realtime_priority 0): p99 "
+                 f"{_fmt(normal.get('p99_period_ms'), ' ms', 2)}")
+    if single:
+        text += f"; single-threaded executor: p99 {_fmt(single.get('p99_period_ms'), ' ms', 2)}"
+    return text
 
 
 def _training_section(results: dict, human: str) -> dict:
