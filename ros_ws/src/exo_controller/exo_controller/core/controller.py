@@ -20,7 +20,26 @@ period ``watchdog_s`` started at the last fresh sample always sees the input as 
 
 Output delay (``output_delay_s``) is measured in input-stamp time: a command computed from the
 input stamped t is released when an input stamped >= t + delay arrives, and it is published with
-stamp t + delay.
+stamp t + delay. While the delay line fills (no command released since the start or a restart)
+the command is zero with status DELAYING; the periods are computed meanwhile as without a delay
+(a crossfade and the model chooser go on).
+
+Clock jumps: the history's rule for the input stamp decides, and a jump is handled the same way
+with and without an output delay, in both trigger modes:
+
+- a step back of at most ``max_gap_s`` (a repeated or reordered sample): the sample is dropped;
+  nothing is computed or released from it, the last command stands (until the watchdog);
+- a jump back of more than ``max_gap_s`` (a replay restarted, a looped bag, a sim reset) or
+  forward by more than ``max_gap_s`` (a pause, a clock jump): a restart. Commands still queued
+  in the delay line are dropped (none computed from samples before the restart is ever
+  published), and the commands after it are those of a fresh controller fed the new samples
+  only: zero with WARMING_UP for 3 samples, then, with an output delay, zero with DELAYING until
+  the first new command is due, then OK. The slew limit starts again as at the start (from
+  the first new command), the model chooser's stride is interrupted, a crossfade ends.
+
+A forward jump is a restart whether or not the watchdog fired meanwhile (a clock jump with the
+input arriving on time does not make it fire; a real pause longer than ``watchdog_s`` does, in a
+node, and gives one STALE zero first).
 """
 
 from __future__ import annotations
@@ -257,7 +276,12 @@ class EcnController:
         history = self.history
         if history.push_values(stamp_ns, values[0], values[1]) > 0:
             self._fresh_received_ns = received_ns
-        return _OK if history.ready else _WARMING_UP
+        if history.ready:
+            return _OK
+        # a restart (or the start): drop what was queued before it now, since the timer may
+        # not tick before the history is ready again
+        self._delay.clear()
+        return _WARMING_UP
 
     def _reject(self, received_ns: int) -> None:
         # a bad sample restarts the watchdog (the node knows the input is there) and the history
@@ -319,9 +343,9 @@ class EcnController:
         return self._output(self.history.last_stamp_ns or 0)
 
     def _stale(self, now_ns: int) -> TorqueCommand:
-        # Queued commands were computed from inputs that are now too old to act on. The grid
-        # point already computed stays marked, so only a fresh sample yields a torque again.
-        self._delay.clear()
+        # Queued commands were computed from inputs that are now too old to act on (the zero
+        # drops them). The grid point already computed stays marked, so only a fresh sample
+        # yields a torque again.
         computed_grid_ns = self._computed_grid_ns
         command = self._zero(now_ns, _STALE)  # no input is used: stamp with the clock
         self._computed_grid_ns = computed_grid_ns
@@ -399,7 +423,9 @@ class EcnController:
         if due is None:
             last_stamp_ns = self._last_output_stamp_ns
             if delay.delay_ns and last_stamp_ns is None:
-                return self._zero(input_stamp_ns, _DELAYING)
+                # the line is filling: the output is already zero, and the period computed,
+                # a crossfade and the chooser's stride go on as without a delay
+                return TorqueCommand(int(input_stamp_ns), np.zeros(N_JOINTS), _DELAYING)
             return _new_command(TorqueCommand, (last_stamp_ns or input_stamp_ns,
                                                 np.array(self._last_output), _OK))
         stamp_ns, torque = due
@@ -414,6 +440,9 @@ class EcnController:
         return TorqueCommand(stamp_ns, torque, _OK)  # the queued array, referenced nowhere else
 
     def _zero(self, stamp_ns: int, status: Status) -> TorqueCommand:
+        # bad input, a history warming up (the start or a restart) or a stale input: nothing
+        # computed before may still be released
+        self._delay.clear()
         self.switch.finish()  # nothing to crossfade from a zero output
         if self._chooser is not None and status in (_BAD_INPUT, _WARMING_UP):
             self._chooser.interrupt()  # the history broke: the stride in progress is lost

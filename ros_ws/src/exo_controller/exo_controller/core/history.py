@@ -15,7 +15,9 @@ Behaviour (tested in tests/unit/test_history.py):
   and counted in :attr:`KinematicsHistory.dropped_out_of_order`; the history is unchanged, and
   :meth:`KinematicsHistory.push` returns -1 so the caller knows nothing was accepted.
 - A backward jump of more than ``max_gap_s`` (a clock reset, e.g. a replay restarting) is treated
-  like a long gap: history cleared, grid re-anchored at the new sample.
+  like a long gap: history cleared, grid re-anchored at the new sample. Both count in
+  :attr:`KinematicsHistory.resets`; the controller then drops its queued (output-delayed)
+  commands and warms up again, as at the start.
 """
 
 from __future__ import annotations

@@ -55,7 +55,10 @@ class DelayLine:
     """Hold (stamp_ns, value) items and release them ``delay_ns`` later.
 
     Used for the ``output_delay_s`` experiment: a command computed at stamp t is published when
-    the clock reaches t + delay.
+    the clock reaches t + delay. The clock is the input stamp, which may jump: the controller
+    clears the line on every restart of its history (a jump beyond ``max_gap_s`` either way),
+    on bad input and on a stale input, so an item is only ever released on the clock it was
+    queued on.
     """
 
     def __init__(self, delay_s: float) -> None:
