@@ -85,7 +85,11 @@ def loop_durations_ns(mode: str, steps: int) -> dict[str, list[int]]:
     """
     import numpy as np
     from exo_controller.core.controller import ControllerConfig, EcnController, JointSample
-    from exo_controller.core.network import make_network, NumpyEcn
+    from exo_controller.core.network import NumpyEcn
+    try:
+        from exo_controller.core.ecn_torch import make_network
+    except ImportError:  # the baseline commit's tree, where network.py held the torch module
+        from exo_controller.core.network import make_network
     controller = EcnController(NumpyEcn(make_network(11).state_dict()), ControllerConfig())
     angle, velocity = gait(steps)
     samples = [JointSample(10_000_000_000 + k * 10_000_000, np.array(angle[k]),
@@ -117,8 +121,9 @@ def step_parts_us(steps: int = 3000) -> dict:
     """
     import numpy as np
     from exo_controller.core.features import checked_sample, feature_buffer
+    from exo_controller.core.ecn_torch import make_network
     from exo_controller.core.history import KinematicsHistory
-    from exo_controller.core.network import make_network, NumpyEcn
+    from exo_controller.core.network import NumpyEcn
     net = NumpyEcn(make_network(11).state_dict())
     features = feature_buffer(0.025)
     history = KinematicsHistory(window=features)

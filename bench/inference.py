@@ -22,7 +22,8 @@ TOLERANCE = 1e-6
 
 def _forms(seed: int = 11):
     import torch
-    from exo_controller.core.network import make_network, NumpyEcn
+    from exo_controller.core.ecn_torch import make_network
+    from exo_controller.core.network import NumpyEcn
     torch.set_num_threads(1)
     net = make_network(seed).eval()
     numpy_net = NumpyEcn(net.state_dict())
