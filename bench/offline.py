@@ -8,7 +8,7 @@ contract names (speed does not depend on the weights).
 - ``offline_samples_per_s``: sample evaluations (trial x delay x sample) per second of inference
   plus metrics, from :func:`exo_eval.core.evaluate.evaluate_trials` on the in-memory trials with
   the CLI's default torque delays and no profiles; one untimed warm-up run (first-call costs:
-  torch kernels, FFT plans), then the median over repeats (wall time; the detail also gives
+  FFT plans, BLAS buffers), then the median over repeats (wall time; the detail also gives
   samples per process CPU second, less sensitive to a shared machine, and the 1-minute load
   average before and after the timed runs).
   ``python -m bench.evaluate_throughput`` measures the same path (best of repeats).
@@ -16,8 +16,9 @@ contract names (speed does not depend on the weights).
   --no-figures --quiet --out DIR`` on the 81 bags (process start, bag reading, inference, metrics
   and the written tables); median over repeats. The same command with figures is timed once.
   The detail also gives the CPU time of a process that only imports what the command imports
-  before it reads a bag (``paper_study_import_cpu_s_runs``: interpreter, parser, torch, scipy),
-  the part of ``paper_study_s`` that no change inside the evaluation can shorten.
+  before it reads a bag (``paper_study_import_cpu_s_runs``: interpreter, parser, numpy,
+  safetensors; neither torch nor scipy), the part of ``paper_study_s`` that no change inside the
+  evaluation can shorten.
 """
 
 from __future__ import annotations

@@ -23,6 +23,9 @@ import math
 
 import numpy as np
 
+#: Elements of one (peaks, samples) block of :func:`prominences` (8 MB of float64).
+_BLOCK_ELEMENTS = 1 << 20
+
 
 def local_maxima(x: np.ndarray) -> np.ndarray:
     """(K,) ascending indices of the local maxima of 1-D float64 ``x`` (plateau midpoints)."""
@@ -59,18 +62,26 @@ def select_by_distance(peaks: np.ndarray, heights: np.ndarray, distance: float) 
 
 
 def prominences(x: np.ndarray, peaks: np.ndarray) -> np.ndarray:
-    """(K,) prominence of each peak of ``x`` (no window limit, as scipy's ``wlen=None``)."""
-    out = np.empty(peaks.shape[0])
+    """(K,) prominence of each peak of ``x`` (no window limit, as scipy's ``wlen=None``).
+
+    Per peak of height ``h`` at ``p``: the side bounds are the nearest samples left and right
+    of ``p`` where ``x <= h`` fails (a higher sample or NaN, as scipy's walk stops), else the
+    signal's ends; the prominence is ``h`` minus the higher of the two sides' minima (each
+    including ``p``). Computed for a block of peaks at once on (peaks, samples) arrays.
+    """
     n = x.shape[0]
-    for k, p in enumerate(peaks.tolist()):
+    out = np.empty(peaks.shape[0])
+    index = np.arange(n)
+    block = max(1, _BLOCK_ELEMENTS // max(n, 1))
+    for lo in range(0, peaks.shape[0], block):
+        p = peaks[lo:lo + block, None]
         height = x[p]
-        # scipy walks out while x[i] <= height: the first sample failing that bounds the side
-        with np.errstate(invalid='ignore'):
-            left_stop = np.flatnonzero(~(x[:p] <= height))
-            right_stop = np.flatnonzero(~(x[p + 1:] <= height))
-        a = int(left_stop[-1]) + 1 if left_stop.size else 0
-        b = p + 1 + int(right_stop[0]) if right_stop.size else n
-        out[k] = height - max(x[a:p + 1].min(), x[p:b].min())
+        stop = ~(x <= height)  # (B, N); NaN compares False, so it stops as scipy's walk does
+        left = np.where(stop & (index < p), index, -1).max(axis=1, keepdims=True)
+        right = np.where(stop & (index > p), index, n).min(axis=1, keepdims=True)
+        left_min = np.where((index > left) & (index <= p), x, np.inf).min(axis=1)
+        right_min = np.where((index >= p) & (index < right), x, np.inf).min(axis=1)
+        out[lo:lo + block] = height[:, 0] - np.maximum(left_min, right_min)
     return out
 
 
