@@ -19,6 +19,7 @@ of a command's start-up; the algorithm is scipy's, step for step:
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -48,17 +49,18 @@ def select_by_distance(peaks: np.ndarray, heights: np.ndarray, distance: float) 
 
     Peaks are visited from the highest down; ties in ``np.argsort``'s order, as scipy.
     """
-    keep = np.ones(peaks.shape[0], dtype=bool)
+    n = peaks.shape[0]
+    keep = [True] * n
     d = math.ceil(distance)
-    position = peaks.tolist()
+    position = peaks.tolist()  # ascending: bisect finds the neighbours within d
     for j in np.argsort(heights)[::-1].tolist():
         if not keep[j]:
             continue
-        lo = int(np.searchsorted(peaks, position[j] - d, side='right'))
-        hi = int(np.searchsorted(peaks, position[j] + d, side='left'))
-        keep[lo:j] = False
-        keep[j + 1:hi] = False
-    return keep
+        lo = bisect.bisect_right(position, position[j] - d)
+        hi = bisect.bisect_left(position, position[j] + d)
+        keep[lo:j] = [False] * (j - lo)
+        keep[j + 1:hi] = [False] * max(0, hi - j - 1)
+    return np.array(keep, dtype=bool)
 
 
 def prominences(x: np.ndarray, peaks: np.ndarray) -> np.ndarray:
