@@ -26,7 +26,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-import torch
 
 from exo_controller.core.controller import EcnController, JointSample, Status, TorqueCommand
 from exo_controller.core.ecn_params import AUTO_MODEL, ECN_NODE_SPEC
@@ -258,7 +257,6 @@ class EcnNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run ecn_node; exit code 2 when the model or a parameter is bad."""
-    torch.set_num_threads(1)
     return run_node('ecn_node', EcnNode, (ExoControllerError, ValueError), args)
 
 
