@@ -147,7 +147,8 @@ def test_the_committed_policy_walks_longer_than_the_controller_alone():
     policy = load_policy(POLICY, observation_names=me.OBS_NAMES, action_names=me.ACTION_NAMES)
     env = me.MyoLegWalkEnv(assistance=me.NO_ASSISTANCE)
     alone = me.time_walked_s(env, None, 3.0, speed_mps=1.2)
-    walked = me.time_walked_s(env, policy, 3.0, speed_mps=1.2)
-    # docs/musculoskeletal.md: 0.90 s alone, 1.63 s with the policy (median body, 1.2 m/s)
+    walked = me.time_walked_s(env, policy, 5.0, speed_mps=1.2)
+    # docs/musculoskeletal.md: 0.90 s alone, 3.51 s with the policy (median body, 1.2 m/s;
+    # the previous 280,980-step policy: 1.63 s)
     assert alone == pytest.approx(0.90, abs=0.02)
-    assert walked > alone + 0.5
+    assert walked > alone + 2.0
