@@ -63,7 +63,7 @@ def test_walk_table_walks_the_myoleg_human(tmp_path):
                                '--speeds', '1.2', '--slopes', '0', '--workers', '1',
                                '--out', str(out)]) == 0
     table = json.loads((out / 'table.json').read_text())
-    assert table['human_model'] == 'myoleg' and table['policy'] is None
+    assert table['human_model'] == 'myoleg' and table['policy'].endswith('human_policy_myoleg')
     rows = table['rows']
     assert [r['body'] for r in rows] == ['small', 'median', 'large']
     for r in rows:

@@ -62,7 +62,8 @@ def add_parser(sub) -> None:
                    help='Adam steps of the distillation fit (default 6000)')
     p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
                    help='human model, as exo-sim walk --human; only planar can train an ECN '
-                   'yet (myoleg is refused: no trained MyoLeg human policy is shipped)')
+                   'yet (myoleg is refused: its trained policy falls within seconds on level '
+                   'ground, within about 2 s with an ECN on)')
     p.add_argument('--smoke', action='store_true',
                    help='CI smoke: 1 iteration, 2 episodes of 2 s, 200 Adam steps per '
                    'network, distillation on 1 episode with 100 steps')
@@ -80,10 +81,10 @@ def run(args) -> int:
     from exo_sim.core.errors import ExoSimError
     if args.human != 'planar':
         # the ECN's episodes need a human that walks for episode_s; the MyoLeg human falls
-        # within about a second (docs/musculoskeletal.md)
+        # within seconds, sooner with assistance (docs/musculoskeletal.md)
         print(f'exo-sim train-ecn: --human {args.human} cannot train an ECN yet: its episodes '
-              'need a human that walks for --episode-s, and the MyoLeg human (reference-'
-              'tracking controller) falls within about 1 s; use --human planar',
+              'need a human that walks for --episode-s, and the MyoLeg human falls within '
+              'seconds on level ground (within about 2 s with an ECN on); use --human planar',
               file=sys.stderr)
         return 2
     try:
