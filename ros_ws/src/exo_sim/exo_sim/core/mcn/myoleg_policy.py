@@ -16,19 +16,14 @@ import os
 
 import numpy as np
 
-from exo_sim.core.hcn.env import CONTACT_THRESHOLD_N
+from exo_sim.core.hcn.env import CONTACT_THRESHOLD_N, OBS_NAMES as PLANAR_OBS_NAMES
 from exo_sim.core.hcn.policy import load_policy, WalkPolicy
 from exo_sim.core.sim.model_builder import LEG_JOINTS
 from exo_sim.core.sim.myoleg_control import ReferenceTrackingController
 from exo_sim.core.walk.runner import default_policy_dir
 
-OBS_NAMES = (
-    'pelvis_height_rel_m', 'trunk_pitch_rad', 'pelvis_vx_mps', 'pelvis_vz_mps',
-    'trunk_pitch_rate_rad_s',
-    'hip_l_rad', 'hip_r_rad', 'knee_l_rad', 'knee_r_rad', 'ankle_l_rad', 'ankle_r_rad',
-    'hip_l_rad_s', 'hip_r_rad_s', 'knee_l_rad_s', 'knee_r_rad_s', 'ankle_l_rad_s',
-    'ankle_r_rad_s', 'phase_sin', 'phase_cos', 'speed_cmd_mps', 'slope_rad',
-    'contact_l', 'contact_r',
+#: the planar human's observation, then the exo torques the MyoLeg human feels
+OBS_NAMES = PLANAR_OBS_NAMES + (
     'exo_hip_l_nm_kg', 'exo_hip_r_nm_kg', 'exo_knee_l_nm_kg', 'exo_knee_r_nm_kg')
 ACTION_NAMES = LEG_JOINTS
 #: residual torque per unit action, N*m per kg body mass (hips, knees, ankles)
