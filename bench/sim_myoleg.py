@@ -48,10 +48,12 @@ def _rtf(runner, total_s: float) -> tuple[float, float, int]:
     """
     walked = wall = cpu = 0.0
     falls = 0
-    while walked < total_s:
+    # the walked times are sums of 10 ms steps: compare with a margin, or a remainder below
+    # it (4.99999999999997 of 5 s) would restart the walk for zero steps forever
+    while walked < total_s - 1e-6:
         runner.reset()
         t0, c0 = time.perf_counter(), time.process_time()
-        while runner.time_s < total_s - walked - 1e-9:
+        while runner.time_s < total_s - walked - 1e-6:
             if runner.step().fell:
                 falls += 1
                 break
