@@ -29,17 +29,31 @@ def test_the_reference_covers_every_version():
     assert REWARD_VERSION in REWARD_VERSIONS
 
 
+#: The reward and its terms may differ from the recording in the last bits on another CPU:
+#: the same code gave observations and end flags bit-identical but terms within 1.4e-13 of the
+#: recorded values on an AVX2 machine (numpy's vectorized math picks its kernels by CPU). A
+#: changed spec moves them by far more than this.
+REWARD_ATOL = 1e-12
+#: what must match bit for bit on any machine (the physics and the episode ends)
+BITWISE_KEYS = ('obs', 'ended')
+
+
 @pytest.mark.parametrize('version', VERSIONS)
-def test_every_version_steps_bit_identical_to_the_reference(reference, version):
+def test_every_version_steps_identically_to_the_reference(reference, version):
     for name in SCENARIOS:
         got = run_scenario(version, name)
         for key, value in got.items():
             want = reference[f'v{version}/{name}/{key}']
             assert value.dtype == want.dtype and value.shape == want.shape, (name, key)
-            # bitwise, NaN included: the same bytes
-            assert value.tobytes() == want.tobytes(), (
-                f'version {version}, {name}: {key} differs (max |diff| '
-                f'{np.max(np.abs(value.astype(float) - want.astype(float)))})')
+            if key in BITWISE_KEYS:
+                # bitwise, NaN included: the same bytes
+                assert value.tobytes() == want.tobytes(), (
+                    f'version {version}, {name}: {key} differs (max |diff| '
+                    f'{np.max(np.abs(value.astype(float) - want.astype(float)))})')
+            else:
+                np.testing.assert_allclose(value, want, rtol=0, atol=REWARD_ATOL,
+                                           equal_nan=True,
+                                           err_msg=f'version {version}, {name}: {key}')
 
 
 def test_the_versions_differ_where_their_specs_do(reference):
