@@ -182,8 +182,8 @@ def values_in_range(angle_rad: list[float], velocity_rad_s: list[float]) -> bool
 def checked_sample(angle_rad, velocity_rad_s) -> tuple[list[float], list[float]] | None:
     """:func:`joint_values` of a sample's angles and velocities, None when out of range.
 
-    One call for what a controller does with each input sample; the same conversions and
-    comparisons as :func:`joint_values` and :func:`values_in_range`.
+    One call for what a controller does with each input sample: the conversions of
+    :func:`joint_values` and the range check of :func:`values_in_range`.
 
     :raises ValueError: when either does not hold exactly 4 values.
     """
@@ -197,15 +197,7 @@ def checked_sample(angle_rad, velocity_rad_s) -> tuple[list[float], list[float]]
         velocity = velocity_rad_s.tolist()
     else:
         velocity = joint_values(velocity_rad_s)
-    a0, a1, a2, a3 = angle
-    v0, v1, v2, v3 = velocity
-    vmax = VELOCITY_LIMIT_RAD_S
-    if (_ANGLE_LOW_0 <= a0 <= _ANGLE_HIGH_0 and _ANGLE_LOW_1 <= a1 <= _ANGLE_HIGH_1
-            and _ANGLE_LOW_2 <= a2 <= _ANGLE_HIGH_2 and _ANGLE_LOW_3 <= a3 <= _ANGLE_HIGH_3
-            and -vmax <= v0 <= vmax and -vmax <= v1 <= vmax and -vmax <= v2 <= vmax
-            and -vmax <= v3 <= vmax):
-        return angle, velocity
-    return None
+    return (angle, velocity) if values_in_range(angle, velocity) else None
 
 
 def feature_buffer(delay_s: float) -> np.ndarray:
