@@ -55,3 +55,39 @@ def _hidden(policy, x):
     for w, b in policy.weights[:-1]:
         x = np.tanh(w @ x + b)
     return x
+
+
+PLANAR_POLICY = ROOT / 'models' / 'human_policy'
+
+
+@pytest.mark.skipif(not (PLANAR_POLICY / 'policy_card.json').is_file(),
+                    reason='no planar policy')
+def test_a_planar_policy_warm_starts_with_its_training_settings(tmp_path):
+    from stable_baselines3 import PPO
+    import torch
+    from exo_sim.core.hcn.policy import load_policy
+    from exo_sim.core.hcn.train import train, TrainConfig
+    from exo_sim.core.mcn.myoleg_warm_start import warm_start
+    policy = load_policy(PLANAR_POLICY)
+    steps0 = policy.card['training']['steps']
+    run = tmp_path / 'run'
+    state = warm_start(PLANAR_POLICY, run, warmup_steps=128, n_envs=2, workers=1, n_steps=64,
+                       human='planar', reward_version=7, speed_regulation=True)
+    assert state['steps'] == steps0 + 128 and state['speed_regulation'] is True
+    assert state['curriculum_steps'] == policy.card['training']['curriculum_steps']
+    model = PPO.load(state['last_checkpoint'], device='cpu')
+    vn = json.loads(Path(state['last_vecnorm']).read_text())
+    raw = np.random.default_rng(1).normal(policy.obs_mean, 0.3, (5, len(policy.obs_mean)))
+    x = np.clip((raw - np.array(vn['obs_mean'])) / np.sqrt(np.array(vn['obs_var']) + 1e-8),
+                -10, 10)
+    with torch.no_grad():
+        mean = model.policy.get_distribution(
+            torch.as_tensor(x, dtype=torch.float32)).distribution.mean.numpy()
+    policy_on_x = [policy.weights[-1][0] @ _hidden(policy, xi) + policy.weights[-1][1]
+                   for xi in x]
+    np.testing.assert_allclose(mean, policy_on_x, atol=1e-4)
+    summary = train(TrainConfig(out_dir=str(run), total_steps=steps0 + 256, n_envs=2,
+                                n_steps=64, batch_size=128, n_epochs=1, reward_version=7,
+                                speed_regulation=True, log_std_init=-1.5, resume=True,
+                                checkpoint_s=1e9), progress=False)
+    assert summary['steps'] == steps0 + 256

@@ -92,7 +92,7 @@ def test_bad_specs_and_versions_are_refused_with_what_was_found():
     with pytest.raises(ConfigError, match='>= 0'):
         dataclasses.replace(good, weights=(('pose', -0.1), ('velocity', 0.45))
                             + good.weights[2:])
-    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6\], got 9'):
+    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7\], got 9'):
         reward_spec(9)
     with pytest.raises(ConfigError, match='reward_version'):
         ExoWalkEnv(reward_version=0)
@@ -103,3 +103,23 @@ def test_moment_slope_rule():
     assert reward_spec(3).moment_imitated(10.0)
     assert reward_spec(6).moment_imitated(5.0) and reward_spec(6).moment_imitated(-5.0)
     assert not reward_spec(5).moment_imitated(-5.5)
+
+
+def test_heel_term_scores_the_landing_legs_only():
+    from exo_sim.core.hcn.reward import heel_first_score, HEEL_WINDOW
+    landing, mid_stance = HEEL_WINDOW[0] + 0.01, 0.3
+    # right leg landing heel first (toe 3 cm higher), left in mid stance (not scored)
+    heel_first = heel_first_score((mid_stance, landing), (0.0, 0.0), (0.0, 0.03))
+    toe_first = heel_first_score((mid_stance, landing), (0.0, 0.03), (0.0, 0.0))
+    assert heel_first > 0.95 and toe_first < 0.05
+    assert heel_first_score((landing, landing), (0.0, 0.0), (0.0, 0.0)) == 0.5  # flat
+    assert heel_first_score((mid_stance, 0.5), (0.0, 0.1), (0.1, 0.0)) == 1.0  # none landing
+    # the window wraps: just after heel strike still counts
+    assert heel_first_score((mid_stance, 0.01), (0.0, 0.03), (0.0, 0.0)) < 0.05
+
+
+def test_the_heel_term_counts_only_in_version_7():
+    terms = {name: 0.0 for name in TERMS}
+    terms['heel'] = 1.0
+    assert reward_spec(6).total(terms) == 0.0
+    assert reward_spec(7).total(terms) == pytest.approx(0.10)

@@ -58,7 +58,7 @@ import gymnasium as gym
 import numpy as np
 
 from exo_sim.core.errors import ConfigError
-from exo_sim.core.hcn.reward import REWARD_VERSION, reward_spec, RewardSpec
+from exo_sim.core.hcn.reward import heel_first_score, REWARD_VERSION, reward_spec, RewardSpec
 from exo_sim.core.sim.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
 from exo_sim.core.sim.reference import ReferenceGait, ReferenceLibrary
 from exo_sim.core.sim.simulator import HumanSim, SimConfig, StepInfo
@@ -328,5 +328,11 @@ class ExoWalkEnv(gym.Env):
             'moment': (math.exp(-spec.moment_sharpness * float(np.sum(
                 (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2)))
                 if spec.moment_imitated(self.slope_deg) else 1.0),
+            'heel': self._heel_term(),
         }
         return spec.total(terms), terms
+
+    def _heel_term(self) -> float:
+        feet = self.sim.foot_positions()  # heel_l, toe_l, heel_r, toe_r
+        leg_phase = ((self.phase + 0.5) % 1.0, self.phase % 1.0)
+        return heel_first_score(leg_phase, (feet[0, 2], feet[2, 2]), (feet[1, 2], feet[3, 2]))

@@ -14,7 +14,12 @@ current phase, v_cmd the episode's commanded speed, tau_bio the biological joint
 - effort: ``exp(-0.05 * sum (tau_bio / mass)^2)``;
 - moment: ``exp(-k_m * sum over hips, knees (tau_bio / mass - M_ref(phase))^2)`` (N*m/kg),
   held at 1 where |slope| exceeds ``moment_max_slope_deg`` (the reference moments are
-  level-ground moments: no target there).
+  level-ground moments: no target there);
+- heel: heel-first foot landing, from :func:`heel_first_score`: over the legs whose reference
+  phase is in the landing window (terminal swing to early loading), the mean of
+  ``sigmoid((z_toe - z_heel) / 0.01 m)``: 1 when the heel is the lower end of the sole, 0.5
+  flat, near 0 toe-first; 1 when no leg is landing. No data curve is imitated: heel-first
+  landing is what makes the ground reaction start behind the ankle in loading response.
 
 The versions: version 1 pose 0.40, contact 0.15, no moment term,
 instantaneous speed with k_v = 4, upright without lean; version 2 adds the moment term 0.10
@@ -24,7 +29,8 @@ incline); version 4 has version 3's speed and posture terms with version 2's wei
 5 has version 3's terms with moment 0.25, pose 0.25, no effort term and no moment target on
 slopes steeper than 5 deg; version 6 has version 3's weights, version 5's slope rule and a 4x
 sharper moment term (k_m = 4; at a typical 0.3 N*m/kg error per joint version 3's term is still
-0.70).
+0.70); version 7 is version 6 with the heel term 0.10 (pose 0.25, contact 0.05). The versions
+before 7 give the heel term weight 0.
 """
 
 from __future__ import annotations
@@ -37,7 +43,8 @@ from typing import Mapping
 from exo_sim.core.errors import ConfigError
 
 #: The reward terms, in the order they are computed and summed.
-TERMS = ('pose', 'velocity', 'speed', 'upright', 'contact', 'grf', 'effort', 'moment')
+TERMS = ('pose', 'velocity', 'speed', 'upright', 'contact', 'grf', 'effort', 'moment',
+         'heel')
 #: The version ``ExoWalkEnv`` and ``exo-sim train-hcn`` use unless told otherwise.
 REWARD_VERSION = 3
 
@@ -88,15 +95,41 @@ class RewardSpec:
         return self.moment_max_slope_deg is None or abs(slope_deg) <= self.moment_max_slope_deg
 
     def total(self, terms: Mapping[str, float]) -> float:
-        """Return the reward of one step: the weighted sum of ``terms`` (every name of TERMS)."""
-        return sum(w * terms[name] for name, w in self.weights)
+        """Return the reward of one step: the weighted sum of ``terms``.
+
+        :param terms: a value for every term of non-zero weight (a zero-weight term adds
+            exactly 0, so leaving it out changes no bit of the sum).
+        """
+        return sum(w * terms[name] for name, w in self.weights if w != 0.0)
 
 
-def _weights(pose: float, contact: float, effort: float,
-             moment: float) -> tuple[tuple[str, float], ...]:
+def _weights(pose: float, contact: float, effort: float, moment: float,
+             heel: float = 0.0) -> tuple[tuple[str, float], ...]:
     """Weights of the versions, which share velocity 0.05, speed 0.20, upright 0.10, grf 0.05."""
     return (('pose', pose), ('velocity', 0.05), ('speed', 0.20), ('upright', 0.10),
-            ('contact', contact), ('grf', 0.05), ('effort', effort), ('moment', moment))
+            ('contact', contact), ('grf', 0.05), ('effort', effort), ('moment', moment),
+            ('heel', heel))
+
+
+#: Leg phase window of the heel term (stride fraction, 0 = that leg's heel strike): from
+#: terminal swing through the first part of loading response.
+HEEL_WINDOW = (0.94, 0.08)
+#: Heel-toe height difference that moves the heel term's sigmoid by one e-fold, m.
+HEEL_SCALE_M = 0.01
+
+
+def heel_first_score(leg_phase: tuple[float, float], heel_z_m: tuple[float, float],
+                     toe_z_m: tuple[float, float]) -> float:
+    """Return the heel term in [0, 1] for the left and right leg.
+
+    :param leg_phase: each leg's reference phase, stride fractions in [0, 1) (0 = its heel
+        strike). :param heel_z_m, toe_z_m: heights of each sole's heel and toe points above
+        the ground plane, m.
+    """
+    lo, hi = HEEL_WINDOW
+    scores = [1.0 / (1.0 + math.exp(-(toe - heel) / HEEL_SCALE_M))
+              for ph, heel, toe in zip(leg_phase, heel_z_m, toe_z_m) if ph >= lo or ph < hi]
+    return sum(scores) / len(scores) if scores else 1.0
 
 
 _INSTANT_SPEED = {'speed_from_stride_average': False, 'speed_sharpness': 4.0, 'uphill_lean': 0.0}
@@ -112,6 +145,8 @@ REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec
                moment_max_slope_deg=5.0),
     RewardSpec(6, _weights(pose=0.30, contact=0.10, effort=0.05, moment=0.15), **_STRIDE_SPEED,
                moment_sharpness=4.0, moment_max_slope_deg=5.0),
+    RewardSpec(7, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10),
+               **_STRIDE_SPEED, moment_sharpness=4.0, moment_max_slope_deg=5.0),
 )})
 
 

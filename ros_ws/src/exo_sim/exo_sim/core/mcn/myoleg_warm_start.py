@@ -1,7 +1,8 @@
-"""Warm-start a MyoLeg PPO run folder from an exported MyoLeg policy, to train it on.
+"""Warm-start a PPO run folder from an exported human policy (MyoLeg or planar), to train it on.
 
-``python -m exo_sim.core.mcn.myoleg_warm_start POLICY RUN [--warmup-steps N]`` writes into
-``RUN`` what ``exo-sim train-hcn --human myoleg --resume --out RUN`` continues from
+``python -m exo_sim.core.mcn.myoleg_warm_start POLICY RUN [--warmup-steps N] [--human planar
+--reward-version V --speed-regulation --corner-envs K]`` writes into ``RUN`` what ``exo-sim
+train-hcn [--human myoleg] --resume --out RUN`` (with the same options) continues from
 (``checkpoints/ppo_<steps>.zip``, ``vecnorm_<steps>.json``, ``train_state.json``; the layout of
 :mod:`exo_sim.core.hcn.train`). A committed policy is only the safetensors export (actor mean
 and observation statistics), not an SB3 checkpoint, so:
@@ -14,8 +15,9 @@ and observation statistics), not an SB3 checkpoint, so:
   first policy updates of the resumed run use advantages from a fitted critic instead of a
   random one;
 * the step counter starts at the policy's training steps and ``curriculum_steps`` is the
-  policy's run's curriculum (default 150,000, the committed run's), so the resumed run trains
-  in the curriculum stage the policy ended in (:func:`exo_sim.core.hcn.train.stage_for`).
+  policy's run's curriculum (the card's ``training.curriculum_steps``; MyoLeg default 150,000,
+  the committed run's), so the resumed run trains in the curriculum stage the policy ended in
+  (:func:`exo_sim.core.hcn.train.stage_for`).
 
 The environments draw stage ``stage_for(steps / curriculum)``'s tasks without pelvis support.
 """
@@ -37,9 +39,16 @@ ENV_SEED_BASE = 7000
 
 def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int = 16384,
                n_envs: int = 4, workers: int = 2, n_steps: int = 512,
-               curriculum_steps: int = DEFAULT_CURRICULUM_STEPS,
-               total_steps: int = 10_000_000) -> dict:
+               curriculum_steps: int | None = None,
+               total_steps: int = 10_000_000, human: str = 'myoleg',
+               reward_version: int | None = None, speed_regulation: bool = False,
+               corner_envs: int = 0) -> dict:
     """Write a resumable run folder whose actor is ``policy_dir``'s (see the module docstring).
+
+    :param human: 'myoleg' or 'planar' (the policy's human model).
+    :param curriculum_steps: None = the card's ``training.curriculum_steps``, else 150,000.
+    :param reward_version, speed_regulation, corner_envs: planar training settings, as the
+        resumed ``train-hcn`` gets them (None = the default reward version).
 
     :returns: the written ``train_state.json`` content (``steps`` = policy steps + warm-up).
     :raises RuntimeError: the SB3 actor does not reproduce the exported policy.
@@ -48,16 +57,25 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
     from exo_sim.core.hcn import train as T
-    from exo_sim.core.mcn.myoleg_policy import load_myoleg_policy
     from exo_sim.core.scale.vec_env import make_vec_env
 
     torch.set_num_threads(1)
     run = Path(run_dir)
-    policy = load_myoleg_policy(policy_dir)
+    if human == 'myoleg':
+        from exo_sim.core.mcn.myoleg_policy import load_myoleg_policy
+        policy = load_myoleg_policy(policy_dir)
+    else:
+        from exo_sim.core.hcn.policy import load_policy
+        policy = load_policy(policy_dir)
     steps0 = int(policy.card['training']['steps'])
+    if curriculum_steps is None:
+        curriculum_steps = int(policy.card['training'].get('curriculum_steps')
+                               or DEFAULT_CURRICULUM_STEPS)
+    extra = {} if reward_version is None else {'reward_version': reward_version}
     cfg = T.TrainConfig(out_dir=str(run), total_steps=total_steps, n_envs=n_envs,
                         workers=workers, n_steps=n_steps, batch_size=min(512, n_steps * n_envs),
-                        log_std_init=-1.5, human='myoleg')
+                        log_std_init=-1.5, human=human, speed_regulation=speed_regulation,
+                        corner_envs=corner_envs, **extra)
     venv = VecNormalize(make_vec_env([_env_builder(cfg, i) for i in range(n_envs)],
                                      workers=workers),
                         norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
@@ -101,7 +119,8 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
         vn_path.write_text(json.dumps(T._vecnorm_state(venv)))
         state = {'total_steps': total_steps, 'seed': cfg.seed,
                  'curriculum_steps': curriculum_steps, 'last_checkpoint': str(zip_path),
-                 'last_vecnorm': str(vn_path), 'steps': steps, 'speed_regulation': False,
+                 'last_vecnorm': str(vn_path), 'steps': steps,
+                 'speed_regulation': speed_regulation,
                  'speed_input_range_mps': list(cfg.speed_input_range_mps),
                  'warm_start': {'policy': str(policy_dir), 'policy_steps': steps0,
                                 'critic_warmup_steps': steps - steps0}}
@@ -137,10 +156,17 @@ def main(argv: list[str] | None = None) -> int:
                    help='environment steps of the critic-only fit (default 16384)')
     p.add_argument('--n-envs', type=int, default=4)
     p.add_argument('--workers', type=int, default=2)
-    p.add_argument('--curriculum-steps', type=int, default=DEFAULT_CURRICULUM_STEPS)
+    p.add_argument('--curriculum-steps', type=int, default=None,
+                   help="default: the card's training.curriculum_steps, else 150000")
+    p.add_argument('--human', choices=('myoleg', 'planar'), default='myoleg')
+    p.add_argument('--reward-version', type=int, default=None)
+    p.add_argument('--speed-regulation', action='store_true')
+    p.add_argument('--corner-envs', type=int, default=0)
     a = p.parse_args(argv)
     state = warm_start(a.policy, a.run, warmup_steps=a.warmup_steps, n_envs=a.n_envs,
-                       workers=a.workers, curriculum_steps=a.curriculum_steps)
+                       workers=a.workers, curriculum_steps=a.curriculum_steps, human=a.human,
+                       reward_version=a.reward_version, speed_regulation=a.speed_regulation,
+                       corner_envs=a.corner_envs)
     print(f"warm start written: {state['last_checkpoint']} at {state['steps']} steps")
     return 0
 
