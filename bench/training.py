@@ -11,14 +11,18 @@ Planar human, :data:`ROLLOUTS` rollouts per run, the runs of :data:`RUNS` altern
 - ``worker``, 1 and 2 worker processes: rollout-level collection
   (:mod:`exo_sim.core.scale.rollout`: every worker collects its whole rollout segment with a
   policy copy, the learner merges the segments and runs the PPO update);
+- ``overlap``, 1 and 2 worker processes: as ``worker``, and the workers collect the next
+  rollout while the learner runs the PPO update (their policy one update behind);
 - ``lockstep``, 2 workers (:class:`exo_sim.core.scale.vec_env.GroupedVecEnv`, the learner steps
   both every step) only with ``--all-modes``: on 2 cores it is the slowest mode.
 
 ``training_steps_per_s`` = {``workers_1``: lockstep with 1 worker (the serial learner),
 ``workers_2``: the fastest 2-worker mode timed}; ``training_detail`` holds both ratios (to the
 serial learner, ``ratio_workers_2_to_1``, and the same mode with 1 worker,
-``ratio_same_mode``), every mode's median, every run, and ``rollout_timings``: the median CPU and
-wall times per rollout of the workers and the learner (RolloutPPO.rollout_timings).
+``ratio_same_mode``), the 2 / 1 worker ratio of every mode timed with both
+(``ratio_same_mode_by_mode``), every mode's median, every run, and ``rollout_timings``: the
+median CPU and wall times per rollout of the workers and the learner
+(RolloutPPO.rollout_timings).
 
 MyoLeg human (``hcn.myoleg_env``, 80 muscles, its training settings as ``train-hcn --human
 myoleg``): ``training_steps_per_s_myoleg`` = {``workers_1``, ``workers_2``}, rollout-level
@@ -58,7 +62,7 @@ N_ENVS = 4
 N_STEPS = 512
 
 #: (collection mode, workers) of the timed planar runs, in their order within one repeat
-RUNS = (('lockstep', 1), ('worker', 1), ('worker', 2))
+RUNS = (('lockstep', 1), ('worker', 1), ('worker', 2), ('overlap', 1), ('overlap', 2))
 #: added by ``--all-modes``
 EXTRA_RUNS = (('lockstep', 2),)
 #: the MyoLeg runs
@@ -89,8 +93,8 @@ def timed_run(workers: int, *, ray_address: str | None = None, rollouts: int = R
               rollout: str = 'lockstep', human: str = 'planar') -> dict:
     """One training run; its rate (env steps/s after the first rollout) and the load average.
 
-    With ``rollout='worker'`` also ``rollout_timings``: :func:`_timing_summary` of the timed
-    rollouts (the first, with the workers' start-up, left out).
+    With ``rollout='worker'`` or ``'overlap'`` also ``rollout_timings``: :func:`_timing_summary`
+    of the timed rollouts (the first, with the workers' start-up, left out).
     """
     from exo_sim.core.hcn.train import TrainConfig, train
     extra = {}
@@ -181,17 +185,22 @@ def run(repeats: int = REPEATS, *, rollouts: int = ROLLOUTS, all_modes: bool = F
     runs = _alternate(runs_spec, repeats, rollouts, 'planar')
     rates = {k: median([r['steps_per_s'] for r in rs]) for k, rs in runs.items()}
     serial = rates['lockstep_workers_1']
-    two = [m for m in ('lockstep', 'worker') if f'{m}_workers_2' in rates]
+    modes = ('lockstep', 'worker', 'overlap')
+    two = [m for m in modes if f'{m}_workers_2' in rates]
     best_mode = max(two, key=lambda m: rates[f'{m}_workers_2'])
     parallel = rates[f'{best_mode}_workers_2']
     ratio = parallel / serial
-    same_mode = _ratio(parallel, rates.get(f'{best_mode}_workers_1'))
+    # the speed-up of a mode alone: its 2 workers against itself with 1
+    by_mode = {m: _ratio(rates[f'{m}_workers_2'], rates[f'{m}_workers_1']) for m in two
+               if f'{m}_workers_1' in rates}
+    same_mode = by_mode.get(best_mode)
     progress(f'training: workers_2 ({best_mode}) / workers_1 (lockstep) = {ratio:.2f}; '
              f'{best_mode} 2 / 1 workers = {same_mode}')
     detail = {
         'workers_2_rollout': best_mode,
         'steps_per_s': {k: round(v, 1) for k, v in rates.items()},
         'ratio_workers_2_to_1': round(ratio, 3), 'ratio_same_mode': same_mode,
+        'ratio_same_mode_by_mode': by_mode,
         'target_ratio': TARGET_RATIO, 'meets_target': ratio >= TARGET_RATIO,
         'meets_target_same_mode': bool(same_mode and same_mode >= TARGET_RATIO),
         'rollouts': rollouts, 'timed_rollouts': rollouts - 1, 'repeats': repeats,
@@ -215,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--ray-address', default=None)
     parser.add_argument('--workers', type=int, default=2,
                         help='workers of the --ray-address run')
-    parser.add_argument('--rollout', choices=('lockstep', 'worker'), default='lockstep',
+    parser.add_argument('--rollout', choices=('lockstep', 'worker', 'overlap'),
+                        default='lockstep',
                         help='collection mode of the --ray-address run')
     parser.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
                         help='human model of the --ray-address run')

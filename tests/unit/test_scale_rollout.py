@@ -26,7 +26,8 @@ def _policy(obs_space, action_space):
 
 def test_bad_rollout_modes_are_named():
     assert check_rollout_mode('worker') == 'worker'
-    with pytest.raises(ConfigError, match="rollout must be one of lockstep, worker, got 'x'"):
+    with pytest.raises(ConfigError, match="rollout must be one of lockstep, worker, overlap, "
+                       "got 'x'"):
         check_rollout_mode('x')
     from exo_sim.core.hcn.train import TrainConfig
     with pytest.raises(ConfigError, match='rollout must be one of'):
@@ -137,17 +138,117 @@ def test_rollout_ppo_needs_grouped_environments():
         model.learn(16)
 
 
-def test_rollout_training_is_reproducible_for_a_worker_count(tmp_path):
+_SIZE = dict(total_steps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=1,
+             checkpoint_s=1e9)
+
+
+def _trained_bytes(out) -> bytes:
+    return (out / 'policy_latest' / 'policy.safetensors').read_bytes()
+
+
+@pytest.mark.parametrize('mode', ['worker', 'overlap'])
+def test_rollout_training_is_reproducible_for_a_worker_count(tmp_path, mode):
     from exo_sim.core.hcn.train import train, TrainConfig
-    size = dict(total_steps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=1,
-                checkpoint_s=1e9, rollout='worker')
     weights = []
     for name, workers in (('a', 2), ('b', 2)):
-        train(TrainConfig(out_dir=str(tmp_path / name), seed=3, workers=workers, **size),
-              progress=False)
-        weights.append((tmp_path / name / 'policy_latest' / 'policy.safetensors').read_bytes())
+        summary = train(TrainConfig(out_dir=str(tmp_path / name), seed=3, workers=workers,
+                                    rollout=mode, **_SIZE), progress=False)
+        weights.append(_trained_bytes(tmp_path / name))
     assert weights[0] == weights[1]  # same seed, same worker count
     card = json.loads((tmp_path / 'a' / 'policy_latest' / 'policy_card.json').read_text())
-    assert card['training']['config']['rollout'] == 'worker'
+    assert card['training']['config']['rollout'] == mode
     rows = (tmp_path / 'a' / 'progress.csv').read_text().splitlines()
     assert [r.split(',')[0] for r in rows[1:]] == ['128', '256']
+    assert len(summary['rollout_timings']) == 2
+    assert all('learner_update_cpu_s' in t for t in summary['rollout_timings'])
+
+
+def test_overlap_and_worker_modes_train_different_weights(tmp_path):
+    """The lag changes the data of every rollout after the first, so the weights differ."""
+    from exo_sim.core.hcn.train import train, TrainConfig
+    for mode in ('worker', 'overlap'):
+        train(TrainConfig(out_dir=str(tmp_path / mode), seed=3, workers=2, rollout=mode,
+                          **_SIZE), progress=False)
+    assert _trained_bytes(tmp_path / 'worker') != _trained_bytes(tmp_path / 'overlap')
+
+
+def _grouped(workers: int):
+    from stable_baselines3.common.vec_env import VecNormalize
+    from exo_sim.core.scale.vec_env import make_vec_env
+    return VecNormalize(make_vec_env([_ENV, _ENV], workers=workers, grouped=True))
+
+
+@pytest.mark.parametrize('overlap', [False, True])
+def test_overlap_collects_each_rollout_with_the_policy_one_update_behind(overlap):
+    """Rollout j's log-probs are those of the policy before update j - 1 (overlap) or j."""
+    import copy
+    import torch as th
+    from exo_sim.core.scale.rollout import OverlapRolloutPPO, RolloutPPO
+
+    class Probe(OverlapRolloutPPO if overlap else RolloutPPO):
+        def train(self):
+            # called with rollout j in the buffer and the policy after j updates
+            buf = self.rollout_buffer
+            obs = th.as_tensor(buf.observations.reshape(-1, *self.observation_space.shape))
+            actions = th.as_tensor(buf.actions.reshape(-1, *self.action_space.shape))
+            snapshot = copy.deepcopy(self.policy.state_dict())
+            self.snapshots.append(snapshot)
+            errors = []
+            for state in self.snapshots:
+                self.policy.load_state_dict(state)
+                with th.no_grad():
+                    _, log_probs, _ = self.policy.evaluate_actions(obs, actions)
+                errors.append(float(np.abs(log_probs.numpy()
+                                           - buf.log_probs.reshape(-1)).max()))
+            self.policy.load_state_dict(snapshot)
+            self.errors.append(errors)
+            super().train()
+
+    venv = _grouped(2)
+    try:
+        model = Probe('MlpPolicy', venv, n_steps=32, batch_size=32, n_epochs=2, seed=1,
+                      device='cpu', learning_rate=3e-3, policy_kwargs=_NET)
+        model.snapshots, model.errors = [], []
+        model.learn(4 * 32 * 2)
+        assert model._collecting is None and not venv.venv.in_flight
+    finally:
+        venv.close()
+    assert len(model.errors) == 4
+    for j, errors in enumerate(model.errors):
+        behaviour = max(j - 1, 0) if overlap else j
+        assert errors[behaviour] < 1e-4, (j, errors)
+        others = [e for i, e in enumerate(errors) if i != behaviour]
+        # the other policies of the run give other log-probabilities
+        assert all(e > 1e-3 for e in others), (j, errors)
+
+
+def test_a_group_takes_no_second_call_while_one_is_in_flight():
+    from exo_sim.core.scale.vec_env import make_vec_env
+    venv = make_vec_env([_ENV, _ENV], workers=2, grouped=True)
+    try:
+        venv.reset()
+        venv.submit({0: ('get_attr', [0], 'max_episode_steps')})
+        with pytest.raises(RuntimeError, match=r'group\(s\) \[0\] still have a call'):
+            venv.env_method('set_assist_scale', 0.5)
+        with pytest.raises(RuntimeError, match=r'group\(s\) \[1\] have no call in flight'):
+            venv.wait([0, 1])
+        assert venv.wait([0]) == {0: [15]}
+        assert venv.in_flight == set()
+        venv.env_method('set_assist_scale', 0.5)  # idle again
+    finally:
+        venv.close()
+
+
+def test_an_overlap_run_resumes_from_its_checkpoint(tmp_path):
+    from exo_sim.core.hcn.train import train, TrainConfig
+    out = tmp_path / 'run'
+    train(TrainConfig(out_dir=str(out), seed=3, workers=2, rollout='overlap', **_SIZE),
+          progress=False)
+    more = {**_SIZE, 'total_steps': 512}
+    summary = train(TrainConfig(out_dir=str(out), seed=3, workers=2, rollout='overlap',
+                                resume=True, **more), progress=False)
+    assert summary['steps'] == 512
+    rows = (out / 'progress.csv').read_text().splitlines()
+    assert [r.split(',')[0] for r in rows[1:]] == ['128', '256', '384', '512']
+    state = json.loads((out / 'train_state.json').read_text())
+    assert state['steps'] == 512 and state['last_checkpoint'].endswith('ppo_512.zip')

@@ -16,12 +16,16 @@ def add_scale_out_options(p, workers_help: str) -> None:
 
 
 def add_rollout_option(p) -> None:
-    """Register ``--rollout lockstep|worker`` (how PPO rollouts are collected, docs/scaling.md)."""
-    p.add_argument('--rollout', choices=('lockstep', 'worker'), default='lockstep',
+    """Register ``--rollout lockstep|worker|overlap`` (how PPO rollouts are collected).
+
+    docs/scaling.md describes the modes.
+    """
+    p.add_argument('--rollout', choices=('lockstep', 'worker', 'overlap'), default='lockstep',
                    help='lockstep: the learner steps the workers\' environments every step '
                    '(weights independent of --workers; default); worker: each worker collects '
                    'its whole rollout with a copy of the policy (faster with several workers; '
-                   'weights depend on --workers)')
+                   'weights depend on --workers); overlap: as worker, and the workers collect '
+                   'the next rollout during the PPO update, with the policy one update behind')
 
 
 def resolve_workers(args, command: str) -> int | None:

@@ -107,8 +107,9 @@ class TrainConfig:
     #: Ray cluster of the environment actors ('local', 'auto' or HOST:PORT), None = no Ray
     ray_address: str | None = None
     #: 'lockstep' (the learner steps the workers' environments; weights independent of
-    #: ``workers``) or 'worker' (each worker collects its whole rollout segment with a policy
-    #: copy: exo_sim.core.scale.rollout; weights depend on ``workers``)
+    #: ``workers``), 'worker' (each worker collects its whole rollout segment with a policy
+    #: copy: exo_sim.core.scale.rollout; weights depend on ``workers``) or 'overlap' (as
+    #: 'worker', the next rollout collected during the PPO update, one update behind)
     rollout: str = 'lockstep'
     #: the human model: 'planar' (ExoWalkEnv) or 'myoleg' (hcn.myoleg_env.MyoLegWalkEnv: a
     #: residual on its reference-tracking controller, random exo assistance; its own reward)
@@ -264,7 +265,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
     """Run (or resume) training; returns a summary dict.
 
     The summary: ``steps``, ``wall_s``, ``last_checkpoint``, ``policy``, and with
-    ``rollout='worker'`` ``rollout_timings`` (RolloutPPO's, one dict per rollout of this job).
+    ``rollout='worker'`` or ``'overlap'`` ``rollout_timings`` (RolloutPPO's, one dict per
+    rollout of this job).
 
     :raises ConfigError: a resume whose ``train_state.json`` is unreadable or names files
         outside the run folder (:func:`read_train_state`).
@@ -290,12 +292,12 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
     state_path = out / 'train_state.json'
     state = read_train_state(state_path) if cfg.resume and state_path.is_file() else None
     algo = PPO
-    if cfg.rollout == 'worker':
+    if cfg.rollout != 'lockstep':
         from exo_sim.core.scale import rollout
-        algo = rollout.RolloutPPO
+        algo = rollout.ALGORITHMS[cfg.rollout]
     venv = VecNormalize(make_vec_env([make(i) for i in range(cfg.n_envs)], workers=cfg.workers,
                                      ray_address=cfg.ray_address,
-                                     grouped=cfg.rollout == 'worker'), norm_obs=True,
+                                     grouped=cfg.rollout != 'lockstep'), norm_obs=True,
                         norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
     model = None
     curriculum_steps = cfg.curriculum_steps or cfg.total_steps

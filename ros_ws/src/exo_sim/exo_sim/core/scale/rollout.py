@@ -27,6 +27,18 @@ What differs from the lockstep path (docs/scaling.md):
   worker's first environment index and the step count when the worker got its policy), not
   from the learner's: results depend on the worker count. The same seed and the same worker
   count give the same weights bit for bit.
+
+:class:`OverlapRolloutPPO` (``train-hcn --rollout overlap``) also keeps the workers busy during
+the PPO update: as soon as rollout k is merged, the learner sends the workers its current
+policy (not yet updated on rollout k) and they collect rollout k + 1 with it while the learner
+runs the update on rollout k. Every rollout after the first is so collected by a policy one
+update older than the one its own update starts from; PPO's ratio and clipping use the
+log-probabilities the workers recorded (the behaviour policy's), and GAE the values they
+recorded. The lag is fixed by the order of the calls, not by timing, so the same seed and
+worker count still give the same weights bit for bit. The callbacks' ``on_rollout_start`` of
+rollout k + 1 runs before the update on rollout k (``num_timesteps`` is the same before and
+after it), since the environments are set up for a rollout (curriculum ranges) before the
+workers start it.
 """
 
 from __future__ import annotations
@@ -97,13 +109,32 @@ class RolloutPPO(PPO):
     worker), ``learner_wait_s`` (learner wall time waiting for the segments),
     ``learner_merge_cpu_s`` (its CPU time merging them into the buffer, callbacks included),
     and ``learner_update_cpu_s`` / ``learner_update_wall_s`` (the PPO update on that rollout,
-    while the workers wait), all in s.
+    while the workers wait, or with :attr:`overlap` collect the next rollout), all in s.
     """
 
     rollout_timings: list[dict]
+    #: whether the workers collect the next rollout during the update (OverlapRolloutPPO)
+    overlap = False
+    #: the GroupedVecEnv whose workers are collecting the next rollout, None when none is
+    _collecting = None
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), 'rollout_timings']
+        return [*super()._excluded_save_params(), 'rollout_timings', '_collecting']
+
+    def learn(self, *args, **kwargs):
+        """Stock ``learn``; a rollout still being collected when it ends is waited for, dropped."""
+        try:
+            return super().learn(*args, **kwargs)
+        finally:
+            self._drop_collecting()
+
+    def _drop_collecting(self) -> None:
+        venv, self._collecting = self._collecting, None
+        if venv is not None and venv.in_flight:
+            try:
+                venv.wait(sorted(venv.in_flight))
+            except Exception:  # a lost or failed worker: the error that ended learn() stands
+                pass
 
     def train(self) -> None:
         """Run the stock PPO update, timed into the newest ``rollout_timings`` entry."""
@@ -116,8 +147,9 @@ class RolloutPPO(PPO):
 
     def _rollout_request(self, venv, vecnorm) -> dict:
         arrays = numpy_policy(self.policy)
+        # copies: a request may travel while the update changes the policy (overlap)
         policy = ({'numpy_policy': arrays} if arrays is not None else
-                  {'weights': {k: v.detach().cpu().numpy()
+                  {'weights': {k: v.detach().cpu().numpy().copy()
                                for k, v in self.policy.state_dict().items()}})
         stats = None
         if vecnorm is not None and vecnorm.norm_obs:
@@ -146,21 +178,17 @@ class RolloutPPO(PPO):
             raise ConfigError('rollout-level collection does not support gSDE')
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
-        callback.on_rollout_start()
-
-        request = self._rollout_request(venv, vecnorm)
-        request['n_steps'] = n_rollout_steps
-        calls = {}
-        for k, group in enumerate(venv.groups):
-            req = dict(request)
-            if not venv.rollout_ready[k]:
-                req['spec'] = self._spec(group.start, torch_copy='weights' in request)
-            calls[k] = ('collect_rollout', req)
+        if self._collecting is not venv:
+            # nothing collected ahead (the first rollout, or after a resume): start it now
+            self._drop_collecting()
+            callback.on_rollout_start()
+            self._start_collecting(venv, vecnorm, n_rollout_steps)
+        self._collecting = None
         wait0 = time.monotonic()
-        results = venv._gather(calls)
+        results = venv.wait(list(range(len(venv.groups))))
         wait_s = time.monotonic() - wait0
         cpu0 = time.process_time()
-        for k in calls:
+        for k in results:
             venv.rollout_ready[k] = True
         seg = _merge([results[k] for k in range(len(venv.groups))])
 
@@ -206,4 +234,34 @@ class RolloutPPO(PPO):
             'learner_merge_cpu_s': round(time.process_time() - cpu0, 3)})
         callback.update_locals({'new_obs': new_obs[-1], 'dones': dones, 'values': values})
         callback.on_rollout_end()
+        if self.overlap and self.num_timesteps < self._total_timesteps:
+            # the next rollout, with the policy before this rollout's update (module doc)
+            callback.on_rollout_start()
+            self._start_collecting(venv, vecnorm, n_rollout_steps)
         return True
+
+    def _start_collecting(self, venv, vecnorm, n_steps: int) -> None:
+        """Send every worker the request of its next segment (the policy as it is now)."""
+        request = self._rollout_request(venv, vecnorm)
+        request['n_steps'] = n_steps
+        calls = {}
+        for k, group in enumerate(venv.groups):
+            req = dict(request)
+            if not venv.rollout_ready[k]:
+                req['spec'] = self._spec(group.start, torch_copy='weights' in request)
+            calls[k] = ('collect_rollout', req)
+        venv.submit(calls)
+        self._collecting = venv
+
+
+class OverlapRolloutPPO(RolloutPPO):
+    """RolloutPPO whose workers collect rollout k + 1 during the update on rollout k.
+
+    The policy of the workers lags the learner's by one update (module doc).
+    """
+
+    overlap = True
+
+
+#: The PPO class of each rollout-level ``train-hcn --rollout`` mode.
+ALGORITHMS = {'worker': RolloutPPO, 'overlap': OverlapRolloutPPO}

@@ -54,6 +54,8 @@ class GroupedVecEnv(VecEnv):
         self.waiting = False
         #: whether each worker holds a policy copy (rollout-level collection, rollout.py)
         self.rollout_ready = [False] * len(self.workers)
+        #: groups with a call submitted and not yet collected (:meth:`submit`, :meth:`wait`)
+        self.in_flight: set[int] = set()
         super().__init__(len(env_fns), obs_space, action_space)
 
     def _by_group(self, indices) -> dict[int, list[int]]:
@@ -66,9 +68,50 @@ class GroupedVecEnv(VecEnv):
 
     def _gather(self, calls: dict[int, tuple]) -> dict[int, Any]:
         """Send one call per group (group -> (method, *args)), then wait for all of them."""
+        self.submit(calls)
+        return self.wait(list(calls))
+
+    def submit(self, calls: dict[int, tuple]) -> None:
+        """Start one call per group (group -> (method, *args)) without waiting for it.
+
+        A worker answers its calls in order and holds one at a time here, so a group with a
+        call in flight takes no other until :meth:`wait` has collected it.
+
+        :raises RuntimeError: a group of ``calls`` still has a call in flight.
+        """
+        busy = sorted(set(calls) & self.in_flight)
+        if busy:
+            raise RuntimeError(f'environment group(s) {busy} still have a call in flight; '
+                               'wait for it first')
         for k, (method, *args) in calls.items():
             self.workers[k].submit(method, *args)
-        return {k: self.workers[k].result() for k in calls}
+            self.in_flight.add(k)
+
+    def wait(self, groups: list[int]) -> dict[int, Any]:
+        """Wait for the calls in flight of ``groups`` and return their results (group -> result).
+
+        A group whose worker raised or was lost counts as idle afterwards (its call is over).
+        :raises RuntimeError: a group has no call in flight.
+        """
+        idle = sorted(set(groups) - self.in_flight)
+        if idle:
+            raise RuntimeError(f'environment group(s) {idle} have no call in flight')
+        out = {}
+        try:
+            for k in groups:
+                self.in_flight.discard(k)
+                out[k] = self.workers[k].result()
+        finally:
+            # after an error the other answers are still awaited, so that every worker is
+            # idle again (or known lost) when the error reaches the caller
+            for k in groups:
+                if k in self.in_flight:
+                    self.in_flight.discard(k)
+                    try:
+                        self.workers[k].result()
+                    except Exception:  # the first error is the one raised
+                        pass
+        return out
 
     def _stack(self, obs: list) -> np.ndarray:
         return np.stack(obs).astype(self.observation_space.dtype, copy=False)
@@ -85,14 +128,13 @@ class GroupedVecEnv(VecEnv):
         return self._stack([obs for obs, _ in flat])
 
     def step_async(self, actions: np.ndarray) -> None:
-        for k, g in enumerate(self.groups):
-            self.workers[k].submit('step', [actions[i] for i in g])
+        self.submit({k: ('step', [actions[i] for i in g]) for k, g in enumerate(self.groups)})
         self.waiting = True
 
     def step_wait(self):
-        results = [w.result() for w in self.workers]
+        results = self.wait(list(range(len(self.groups))))
         self.waiting = False
-        flat = [r for group in results for r in group]
+        flat = [r for k in range(len(self.groups)) for r in results[k]]
         obs, rewards, dones, infos, reset_infos = zip(*flat)
         for i, info in enumerate(reset_infos):
             if dones[i]:

@@ -90,9 +90,11 @@ def forkserver_context() -> mp.context.BaseContext:
 
 
 #: How PPO rollouts are collected (``train-hcn --rollout``): 'lockstep' (the learner steps the
-#: workers' environments every step) or 'worker' (each worker collects its whole rollout
-#: segment with a copy of the policy, exo_sim.core.scale.rollout).
-ROLLOUT_MODES = ('lockstep', 'worker')
+#: workers' environments every step), 'worker' (each worker collects its whole rollout
+#: segment with a copy of the policy, exo_sim.core.scale.rollout) or 'overlap' (as 'worker',
+#: and the workers collect the next rollout during the PPO update, with the policy one update
+#: behind).
+ROLLOUT_MODES = ('lockstep', 'worker', 'overlap')
 
 
 def check_rollout_mode(mode: str) -> str:
