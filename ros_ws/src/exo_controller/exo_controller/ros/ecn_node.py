@@ -52,6 +52,43 @@ RELIABLE_DEPTH = 10000
 BEST_EFFORT_DEPTH = 100
 
 
+class CommandOutbox:
+    """The outgoing messages of ecn_node, built once and rewritten in place for each command.
+
+    ``torque_msg``: sensor_msgs/JointState, ``name`` the device joint names (set once),
+    ``header.stamp`` and ``effort`` ((4,) N*m) written by :meth:`write`; ``commands_msg``:
+    std_msgs/Float64MultiArray with ``data`` = the same (4,) N*m, or None without a commands
+    topic. Reuse is safe: ``Publisher.publish`` converts the Python message into a C message of
+    its own, hands that to ``rcl_publish`` and frees it before it returns (rclpy
+    ``src/rclpy/publisher.cpp``), so no reference to the Python message outlives the call; the
+    node's callbacks share its default mutually exclusive callback group, so writes never
+    overlap.
+
+    The float arrays are written through numpy views of the messages' ``array('d')`` buffers:
+    one copy with no per-element conversion (assigning ``effort`` builds a new array from the
+    value), and rclpy converts a buffer-backed field with one memcpy. The views keep the
+    buffers exported, so resizing ``effort`` or ``data`` would raise instead of detaching them.
+
+    :param joint_names: device names in JOINT_NAMES order (``N_JOINTS`` of them).
+    :param commands: also fill ``commands_msg``.
+    """
+
+    def __init__(self, joint_names, commands: bool) -> None:
+        self.torque_msg = JointState(name=list(joint_names), effort=[0.0] * N_JOINTS)
+        self._stamp = self.torque_msg.header.stamp
+        self._effort_nm = np.frombuffer(self.torque_msg.effort, dtype=np.float64)
+        self.commands_msg = Float64MultiArray(data=[0.0] * N_JOINTS) if commands else None
+        self._data_nm = (np.frombuffer(self.commands_msg.data, dtype=np.float64)
+                         if commands else None)
+
+    def write(self, command: TorqueCommand) -> None:
+        """Put ``command`` (stamp ns, (4,) torque N*m) into the messages."""
+        set_stamp_ns(self._stamp, command.stamp_ns)
+        np.copyto(self._effort_nm, command.torque_nm)
+        if self._data_nm is not None:
+            np.copyto(self._data_nm, self._effort_nm)
+
+
 class EcnNode(Node):
     """ROS shell of :class:`EcnController`. Raises ExoControllerError on bad settings.
 
@@ -97,6 +134,11 @@ class EcnNode(Node):
         self.commands_pub = (self.create_publisher(Float64MultiArray,
                                                    self.config.commands_topic, RELIABLE_DEPTH)
                              if self.config.commands_topic else None)
+        self._outbox = CommandOutbox(self.config.joint_names,
+                                     commands=self.commands_pub is not None)
+        # the node's ROS clock (ROS time under use_sim_time); read through its handle, the
+        # call Clock.now() makes, without building an rclpy Time per sample
+        self._clock_handle = self.get_clock().handle
         self._last_status: Status | None = None
         self._problems = ProblemLog()
         self._stale_published = False
@@ -184,7 +226,9 @@ class EcnNode(Node):
                                     model.name if model is not None else None)
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        """Now on the node clock, ns: ROS time (``/clock``) under use_sim_time, else system."""
+        with self._clock_handle:  # held against destruction while in use, as Clock.now() does
+            return self._clock_handle.get_now().nanoseconds
 
     def _on_joint_state(self, msg: JointState) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
@@ -225,13 +269,11 @@ class EcnNode(Node):
             self._stale_published = True
 
     def _publish(self, command: TorqueCommand) -> None:
-        msg = JointState()
-        set_stamp_ns(msg.header.stamp, command.stamp_ns)
-        msg.name = list(self.config.joint_names)
-        msg.effort = command.torque_nm.tolist()
-        self.torque_pub.publish(msg)
+        outbox = self._outbox
+        outbox.write(command)
+        self.torque_pub.publish(outbox.torque_msg)
         if self.commands_pub is not None:
-            self.commands_pub.publish(Float64MultiArray(data=msg.effort))
+            self.commands_pub.publish(outbox.commands_msg)
         self._report(command.status)
 
     def _report(self, status: Status) -> None:
