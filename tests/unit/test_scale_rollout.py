@@ -222,6 +222,40 @@ def test_overlap_collects_each_rollout_with_the_policy_one_update_behind(overlap
         assert all(e > 1e-3 for e in others), (j, errors)
 
 
+def test_a_lagged_rollout_is_updated_against_the_policy_it_starts_from():
+    """Decoupled PPO: ratio against the proximal policy, advantages x pi_prox / pi_behav."""
+    import torch as th
+    from exo_sim.core.scale.rollout import OverlapRolloutPPO
+
+    class Probe(OverlapRolloutPPO):
+        def _proximal_correction(self):
+            buf = self.rollout_buffer
+            before = (buf.log_probs.copy(), buf.advantages.copy(), buf.returns.copy())
+            super()._proximal_correction()
+            obs = th.as_tensor(buf.observations.reshape(-1, *self.observation_space.shape))
+            actions = th.as_tensor(buf.actions.reshape(-1, *self.action_space.shape))
+            with th.no_grad():
+                _, current, _ = self.policy.evaluate_actions(obs, actions)
+            self.seen.append((before, (buf.log_probs.copy(), buf.advantages.copy(),
+                                       buf.returns.copy()), current.numpy()))
+
+    venv = _grouped(2)
+    try:
+        model = Probe('MlpPolicy', venv, n_steps=32, batch_size=32, n_epochs=2, seed=1,
+                      device='cpu', learning_rate=3e-3, policy_kwargs=_NET)
+        model.seen = []
+        model.learn(3 * 32 * 2)
+    finally:
+        venv.close()
+    # the first rollout has no lag: no correction, the stock update
+    assert len(model.seen) == 2
+    for (log_b, adv_b, ret_b), (log_a, adv_a, ret_a), current in model.seen:
+        np.testing.assert_allclose(log_a.reshape(-1), current, atol=1e-6)
+        assert np.abs(log_a - log_b).max() > 1e-3  # the lag is there
+        np.testing.assert_allclose(adv_a, adv_b * np.exp(log_a - log_b), rtol=1e-5)
+        np.testing.assert_array_equal(ret_a, ret_b)
+
+
 def test_a_group_takes_no_second_call_while_one_is_in_flight():
     from exo_sim.core.scale.vec_env import make_vec_env
     venv = make_vec_env([_ENV, _ENV], workers=2, grouped=True)

@@ -32,10 +32,16 @@ What differs from the lockstep path (docs/scaling.md):
 the PPO update: as soon as rollout k is merged, the learner sends the workers its current
 policy (not yet updated on rollout k) and they collect rollout k + 1 with it while the learner
 runs the update on rollout k. Every rollout after the first is so collected by a policy one
-update older than the one its own update starts from; PPO's ratio and clipping use the
-log-probabilities the workers recorded (the behaviour policy's), and GAE the values they
-recorded. The lag is fixed by the order of the calls, not by timing, so the same seed and
-worker count still give the same weights bit for bit. The callbacks' ``on_rollout_start`` of
+update older (the behaviour policy) than the one its own update starts from (the proximal
+policy). Stock PPO would clip its ratio against the behaviour policy, so an update would start
+with the previous update's change already using up part of its clipping range (two updates
+sharing one trust region); instead the update uses the decoupled objective of Hilton et al.
+(2021, "Batch size-invariance for policy optimization"): the ratio is taken and clipped
+against the proximal policy, and each sample's advantage is weighted by pi_prox / pi_behav
+(:meth:`RolloutPPO._proximal_correction`, applied to the buffer before the stock update; with
+no lag the objective is stock PPO's). GAE uses the values the workers recorded. The lag is
+fixed by the order of the calls, not by timing, so the same seed and worker count still give
+the same weights bit for bit. The callbacks' ``on_rollout_start`` of
 rollout k + 1 runs before the update on rollout k (``num_timesteps`` is the same before and
 after it), since the environments are set up for a rollout (curriculum ranges) before the
 workers start it.
@@ -117,9 +123,11 @@ class RolloutPPO(PPO):
     overlap = False
     #: the GroupedVecEnv whose workers are collecting the next rollout, None when none is
     _collecting = None
+    #: whether the rollout in the buffer was collected by the policy before the last update
+    _lagged = False
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), 'rollout_timings', '_collecting']
+        return [*super()._excluded_save_params(), 'rollout_timings', '_collecting', '_lagged']
 
     def learn(self, *args, **kwargs):
         """Stock ``learn``; a rollout still being collected when it ends is waited for, dropped."""
@@ -139,11 +147,32 @@ class RolloutPPO(PPO):
     def train(self) -> None:
         """Run the stock PPO update, timed into the newest ``rollout_timings`` entry."""
         cpu0, wall0 = time.process_time(), time.monotonic()
+        if self._lagged:
+            self._proximal_correction()
         super().train()
         timings = getattr(self, 'rollout_timings', None)
         if timings:
             timings[-1]['learner_update_cpu_s'] = round(time.process_time() - cpu0, 3)
             timings[-1]['learner_update_wall_s'] = round(time.monotonic() - wall0, 3)
+
+    def _proximal_correction(self) -> None:
+        """Turn the buffer of a lagged rollout into the decoupled PPO objective (module doc).
+
+        The buffer's log-probabilities become the current (proximal) policy's and every
+        advantage is multiplied by pi_prox / pi_behav of its sample, so that the stock update's
+        ``min(A * r, A * clip(r))`` with ``r = pi / pi_prox`` is the decoupled objective
+        (for weights w > 0, ``min(w A r, w A clip(r)) = w min(A r, A clip(r))``). The stock
+        update normalizes the weighted advantages per minibatch. Returns (the value targets)
+        are not weighted.
+        """
+        buf = self.rollout_buffer
+        obs = th.as_tensor(buf.observations.reshape(-1, *self.observation_space.shape))
+        actions = th.as_tensor(buf.actions.reshape(-1, *self.action_space.shape))
+        with th.no_grad():
+            _, log_prox, _ = self.policy.evaluate_actions(obs, actions)
+        log_prox = log_prox.cpu().numpy().reshape(buf.log_probs.shape)
+        buf.advantages *= np.exp(log_prox - buf.log_probs).astype(buf.advantages.dtype)
+        buf.log_probs[:] = log_prox
 
     def _rollout_request(self, venv, vecnorm) -> dict:
         arrays = numpy_policy(self.policy)
@@ -178,7 +207,9 @@ class RolloutPPO(PPO):
             raise ConfigError('rollout-level collection does not support gSDE')
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
-        if self._collecting is not venv:
+        # a rollout collected ahead was started before the last update: one update of lag
+        self._lagged = self._collecting is venv
+        if not self._lagged:
             # nothing collected ahead (the first rollout, or after a resume): start it now
             self._drop_collecting()
             callback.on_rollout_start()
