@@ -72,7 +72,11 @@ class RidgeFit:
         return ((features - self.mean) / self.scale) @ self.weights + self.intercept
 
 
-def _kinematic_features(angle_rad: np.ndarray, velocity_rad_s: np.ndarray) -> np.ndarray:
+def kinematic_features(angle_rad: np.ndarray, velocity_rad_s: np.ndarray) -> np.ndarray:
+    """Return the (N, 32) ridge features of (N, 4) angles (rad) and velocities (rad/s).
+
+    The ECN's inputs without the delay; rows 0-2 lack a full history (build_feature_windows).
+    """
     return build_feature_windows(angle_rad, velocity_rad_s, 0.0)[:, :N_KINEMATIC_FEATURES]
 
 
@@ -111,10 +115,19 @@ def fit_ridge(classes: dict[str, tuple[np.ndarray, np.ndarray]]) -> RidgeFit:
             scores.append(float(np.mean(_pearson_columns(pred, classes[held][1]))))
         cv_r[alpha] = float(np.mean(scores))
     best = max(RIDGE_ALPHAS, key=lambda a: (cv_r[a], a))
-    x = np.concatenate([v[0] for v in classes.values()])
-    y = np.concatenate([v[1] for v in classes.values()])
-    mean, scale, w, b = _solve(x, y, best)
-    return RidgeFit(mean, scale, w, b, best, cv_r)
+    fit = ridge_at(np.concatenate([v[0] for v in classes.values()]),
+                   np.concatenate([v[1] for v in classes.values()]), best)
+    return RidgeFit(fit.mean, fit.scale, fit.weights, fit.intercept, best, cv_r)
+
+
+def ridge_at(features: np.ndarray, moments_nm_kg: np.ndarray, alpha: float) -> RidgeFit:
+    """Fit the ridge map at one penalty (no cross-validation; ``cv_r`` empty).
+
+    :param features: (N, 32). :param moments_nm_kg: (N, 4). :param alpha: penalty on the
+        standardized features' weights.
+    """
+    mean, scale, w, b = _solve(features, moments_nm_kg, alpha)
+    return RidgeFit(mean, scale, w, b, alpha, {})
 
 
 @lru_cache(maxsize=4)
@@ -126,7 +139,7 @@ def schwartz_ridge(path: str | None = None) -> RidgeFit:
     classes = {}
     for name in SPEED_CLASSES:
         trial = normative_trial(name, duration_s=FIT_DURATION_S, path=path)
-        feats = _kinematic_features(trial.angle_rad, trial.velocity_rad_s)
+        feats = kinematic_features(trial.angle_rad, trial.velocity_rad_s)
         classes[name] = (feats[HISTORY_LEN - 1:], trial.moment_nm_kg[HISTORY_LEN - 1:])
     return fit_ridge(classes)
 
@@ -141,7 +154,7 @@ def predict_ridge_nm(trial: Trial, fit: RidgeFit | None = None) -> np.ndarray:
     ok = samples_in_range(trial.angle_rad, trial.velocity_rad_s)
     angle = np.where(ok[:, None], trial.angle_rad, 0.0)
     velocity = np.where(ok[:, None], trial.velocity_rad_s, 0.0)
-    torque = fit.predict_nm_kg(_kinematic_features(angle, velocity)) * float(trial.mass_kg)
+    torque = fit.predict_nm_kg(kinematic_features(angle, velocity)) * float(trial.mass_kg)
     torque[history_invalid(ok)] = 0.0
     torque[:HISTORY_LEN - 1] = np.nan
     return torque
