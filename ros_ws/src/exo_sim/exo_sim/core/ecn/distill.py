@@ -55,6 +55,9 @@ class DistillConfig:
         use ``1000 * seed + 900`` (apart from the training iterations' ``1000 * seed + i``).
     :param mirror: also fit the left/right mirrored states (teacher outputs on them).
     :param hip_offset_range_rad: as in the training (added to the sensed hip angle).
+    :param input_noise: Gaussian noise on the student's standardized kinematic inputs, in
+        feature standard deviations, against the teacher's outputs at the clean inputs: the
+        student learns the teacher smoothed as the trained networks were (0 = plain fit).
     """
 
     episodes: int = 30
@@ -65,6 +68,7 @@ class DistillConfig:
     seed: int = 0
     mirror: bool = True
     hip_offset_range_rad: tuple[float, float] = (0.0, 0.0)
+    input_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.steps < 1 or self.batch_size < 1:
@@ -121,7 +125,7 @@ def fit_student(teacher: EcnFunction, features: np.ndarray, cfg: DistillConfig
 
     Inputs are standardized for the fit and the scaling is folded into the first layer, as in
     training, so the student is a plain EcnMlp on raw features (float64, eval mode). The fit is
-    training's :func:`~exo_sim.core.ecn.fit.fit_ecn` with ``w_reg`` = 0 and no input noise
+    training's :func:`~exo_sim.core.ecn.fit.fit_ecn` with ``w_reg`` = 0 and ``cfg.input_noise``
     (Eq. 2's loss reduces to the MSE). MSE = mean over samples of the sum over the 4 joints of
     the squared normalized difference, of the folded float64 student on the raw features.
     """
@@ -132,7 +136,7 @@ def fit_student(teacher: EcnFunction, features: np.ndarray, cfg: DistillConfig
     scaler = InputScaler.fit(x)
     net = make_network(cfg.seed)
     fit_ecn(net, scaler(x), y, steps=cfg.steps, batch_size=cfg.batch_size,
-            learning_rate=cfg.learning_rate, w_reg=0.0, seed=cfg.data_seed, input_noise=0.0)
+            learning_rate=cfg.learning_rate, w_reg=0.0, seed=cfg.data_seed, input_noise=cfg.input_noise)
     student = fold_scaler(net, scaler)
     with torch.no_grad():
         pred = student(torch.as_tensor(x, dtype=torch.float64)).numpy()

@@ -148,7 +148,8 @@ class TrainEcnConfig:
         return DistillConfig(episodes=self.distill_episodes, episode_s=self.episode_s,
                              steps=self.distill_steps, batch_size=self.batch_size,
                              learning_rate=self.learning_rate, seed=self.seed,
-                             mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad)
+                             mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad,
+                             input_noise=self.input_noise)
 
 
 def _rms(x: np.ndarray) -> float:
@@ -333,6 +334,7 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
             'teacher_seeds': [m.seed for m in members], 'steps': distill_cfg.steps,
             'episode_s': distill_cfg.episode_s, 'seed': distill_cfg.seed,
             'data_seed': distill_cfg.data_seed, 'mirror': distill_cfg.mirror,
+            'input_noise': distill_cfg.input_noise,
             'wall_time_s': round(time.perf_counter() - t_distill, 1),
             'teacher_dirs': [str(d) for d in teacher_dirs],
             'method': 'a fresh EcnMlp (seed) fitted by MSE to the mean output of the trained '
