@@ -41,7 +41,6 @@ from bench.common import (CLOCK_TICKS_PER_S, DomainLease, gait, group_cpu_ticks,
                           save_test_model, stamp_ns_of, wait_until)
 from bench.stats import (cpu_percent, latency_summary_us, load_range, median, median_of_runs,
                          ratio, spread)
-from exo_controller.core.stamps import set_stamp_ns
 
 NAMESPACES = ('ecn', 'relay')
 #: run(): ecn_node on its default executor, on the single-threaded one, and the relay.
@@ -415,7 +414,6 @@ def profile_callback(n_calls: int = 3000) -> dict:
 
 def _time_core(node, angle: np.ndarray, velocity: np.ndarray) -> dict:
     """p50 of the callback's pieces, us: name mapping, controller.step, message building."""
-    from sensor_msgs.msg import JointState
     from exo_controller.core.controller import (ControllerConfig, EcnController,
                                                 JointSample)
     from exo_controller.core.features import JOINT_NAMES
@@ -431,12 +429,10 @@ def _time_core(node, angle: np.ndarray, velocity: np.ndarray) -> dict:
         t1 = time.perf_counter_ns()
         cmd = controller.step(JointSample(5_000_000_000 + k * 10_000_000, a, v), 0)
         t2 = time.perf_counter_ns()
-        msg = JointState()
-        set_stamp_ns(msg.header.stamp, cmd.stamp_ns)
-        msg.name = names
-        msg.effort = cmd.torque_nm.tolist()
+        # what the node's _publish does: its preallocated message rewritten in place
+        node._outbox.write(cmd)
         t3 = time.perf_counter_ns()
-        node.torque_pub.publish(msg)
+        node.torque_pub.publish(node._outbox.torque_msg)
         t4 = time.perf_counter_ns()
         x = np.zeros(33)
         t5 = time.perf_counter_ns()
