@@ -55,9 +55,9 @@ def test_ecn_sim_table_bad_input_exits_2(tmp_path, capsys):
     assert 'ecn_level' in capsys.readouterr().err
 
 
-def test_train_ecn_all_smoke_trains_each_terrain_with_the_pool(tmp_path):
+def test_train_ecn_all_smoke_trains_each_terrain_with_the_method(tmp_path):
     from exo_controller.core.model_io import load_model
-    from exo_sim.core.ecn.train_all import POOL_POLICIES
+    from exo_sim.core.ecn import method
     models, runs = tmp_path / 'models', tmp_path / 'runs'
     assert main(['train-ecn-all', '--smoke', '--terrains', 'level', '--policy',
                  str(POOL / 'hcn10_avg_13862380'), '--models', str(models), '--runs',
@@ -65,7 +65,9 @@ def test_train_ecn_all_smoke_trains_each_terrain_with_the_pool(tmp_path):
     card = load_model(models / 'ecn_level').card
     assert card['terrain'] == 'level'
     assert card['training']['command'].startswith('exo-sim train-ecn --terrain level --policy')
-    assert card['training']['command'].count('--extra-policy') == len(POOL_POLICIES)
+    assert '--extra-policy' not in card['training']['command']
+    settings = json.dumps(card['training'])
+    assert f'"input_noise": {method.INPUT_NOISE}' in settings
     assert json.loads((runs / 'level' / 'result.json').read_text())['terrain'] == 'level'
     assert (runs / 'level' / 'train.log').read_text()
 

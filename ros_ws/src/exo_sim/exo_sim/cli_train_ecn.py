@@ -16,6 +16,7 @@ import sys
 
 def add_parser(sub) -> None:
     """Register ``train-ecn``."""
+    from exo_sim.core.ecn import method
     from exo_sim.core.ecn.dataset import TERRAIN_SLOPES_DEG
     p = sub.add_parser('train-ecn', help='train an ECN in the simulation (paper Eq. 2)')
     p.add_argument('--terrain', required=True,
@@ -40,17 +41,17 @@ def add_parser(sub) -> None:
     p.add_argument('--extra-policy', action='append', default=[],
                    help='another human policy folder (repeat): episodes cycle through the '
                    'main and the extra policies (gait-style randomization)')
-    p.add_argument('--hip-offset', default='0,0',
-                   help='extra hip angle offset range drawn per episode, rad: LO,HI, added '
-                   'to the sensed (pelvis-relative) hip angle (default 0,0 = none)')
+    p.add_argument('--hip-offset', default='{:g},{:g}'.format(*method.HIP_OFFSET_RANGE_RAD),
+                   help='hip angle offset range drawn per episode, rad: LO,HI, added to the '
+                   'sensed (pelvis-relative) hip angle (default %(default)s; 0,0 = none)')
     p.add_argument('--no-mirror', action='store_true',
                    help='do not add the left/right mirrored copy of the data')
-    p.add_argument('--target-lowpass-hz', type=float, default=None,
+    p.add_argument('--target-lowpass-hz', type=float, default=method.TARGET_LOWPASS_HZ,
                    help='zero-phase low-pass cutoff of the biological moment targets, Hz '
-                   '(default: none)')
-    p.add_argument('--input-noise', type=float, default=0.1,
+                   '(default %(default)s; 0 = none, the raw simulated moments)')
+    p.add_argument('--input-noise', type=float, default=method.INPUT_NOISE,
                    help='training-time Gaussian noise on the standardized kinematic inputs, in '
-                   'feature standard deviations (default 0.1; 0 = none)')
+                   'feature standard deviations (default %(default)s; 0 = none)')
     p.add_argument('--ensemble', type=int, default=3,
                    help='networks trained with seeds SEED, SEED+1, ...; their mean is distilled '
                    'into the shipped one (default 3; 1 = one network)')
@@ -118,7 +119,7 @@ def run(args) -> int:
                              policy=args.policy, extra_policies=tuple(args.extra_policy),
                              seed=args.seed, ensemble=args.ensemble,
                              hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
-                             target_lowpass_hz=args.target_lowpass_hz,
+                             target_lowpass_hz=args.target_lowpass_hz or None,
                              input_noise=args.input_noise, command=command, workers=workers,
                              ray_address=args.ray_address, **size)
         if grid:

@@ -136,7 +136,8 @@ def fit_student(teacher: EcnFunction, features: np.ndarray, cfg: DistillConfig
     scaler = InputScaler.fit(x)
     net = make_network(cfg.seed)
     fit_ecn(net, scaler(x), y, steps=cfg.steps, batch_size=cfg.batch_size,
-            learning_rate=cfg.learning_rate, w_reg=0.0, seed=cfg.data_seed, input_noise=cfg.input_noise)
+            learning_rate=cfg.learning_rate, w_reg=0.0, seed=cfg.data_seed,
+            input_noise=cfg.input_noise)
     student = fold_scaler(net, scaler)
     with torch.no_grad():
         pred = student(torch.as_tensor(x, dtype=torch.float64)).numpy()

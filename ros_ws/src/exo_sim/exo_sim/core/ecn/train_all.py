@@ -1,9 +1,9 @@
 """Train the five terrain ECNs with the shipped settings, the way the shipped ones were made.
 
 Every terrain is one :func:`~exo_sim.core.ecn.training.train_ecn` run with the default settings
-(three seeds distilled into one network), the main human policy (default
-``models/human_policy_pool/hcn10_avg_13862380``) and the four gait-style policies of
-``models/human_policy_pool`` (:data:`POOL_POLICIES`; episodes cycle through all five). Terrain
+(three seeds distilled into one network; the regularization of :mod:`exo_sim.core.ecn.method`)
+and one human policy (default :data:`MAIN_POLICY`, the committed ``models/human_policy``;
+``extra_policies`` adds gait styles, none by default). Terrain
 ``T`` writes ``<models>/ecn_T`` and logs into ``<runs>/T/`` (``train.log``, ``result.json``,
 ``iterations.jsonl``, ``checkpoints/``). The runs are seeded and single-threaded, so running
 several terrains at once gives the same weights.
@@ -18,15 +18,12 @@ from typing import Callable
 
 #: Terrains in training order.
 TERRAIN_ORDER = ('level', 'incline_5', 'decline_5', 'incline_10', 'decline_10')
-#: Main human policy of the shipped ECNs.
-MAIN_POLICY = 'models/human_policy_pool/hcn10_avg_13862380'
-#: The gait-style randomization pool (under models/human_policy_pool/).
-POOL_POLICIES = tuple(f'models/human_policy_pool/{name}' for name in
-                      ('hcn_6358864', 'hcn_7073616', 'hcn_8486736', 'hcn4_7483216'))
+#: Human policy of the shipped ECNs (docs/validation.md: why this one).
+MAIN_POLICY = 'models/human_policy'
 
 
 def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY,
-                 extra_policies: tuple[str, ...] = POOL_POLICIES,
+                 extra_policies: tuple[str, ...] = (),
                  terrains: tuple[str, ...] = TERRAIN_ORDER, workers: int = 1, **settings) -> list:
     """One grid job (:class:`~exo_sim.core.ecn.grid.EcnJob`) per terrain.
 

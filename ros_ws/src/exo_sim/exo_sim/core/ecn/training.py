@@ -48,6 +48,7 @@ from exo_controller.core.network import NumpyEcn
 from exo_sim.core.ecn.dataset import (collect_episodes, draw_episode_specs, EpisodeData,
                                       mirror, TERRAIN_SLOPES_DEG)
 from exo_sim.core.ecn.distill import distill_ecn, DistillConfig, MeanEcn
+from exo_sim.core.ecn import method
 from exo_sim.core.ecn.fit import (evaluate_loss, fit_ecn, fold_scaler, InputScaler,
                                   normalized_target, W_REG)
 from exo_sim.core.errors import ConfigError
@@ -73,15 +74,15 @@ class TrainEcnConfig:
     :param min_iterations: never stop before this many iterations.
     :param mirror: also fit on the left/right mirrored copy of every sample (the body is
         bilaterally symmetric; without it the ECN picks up the human policy's asymmetry).
-    :param hip_offset_range_rad: hip angle offset range drawn per episode, rad; (0, 0) = none
-        (default: ecn_dataset.HIP_OFFSET_RANGE_RAD lowers the correlation on the sample bags,
-        docs/ecn_training.md).
+    :param hip_offset_range_rad: hip angle offset range drawn per episode, rad, added to the
+        sensed hip angles; (0, 0) = none. Default :data:`method.HIP_OFFSET_RANGE_RAD`.
     :param target_lowpass_hz: zero-phase low-pass cutoff of the biological moment series
         before the pairing, Hz (``ecn_dataset.lowpass``); None = raw simulated moments.
+        Default :data:`method.TARGET_LOWPASS_HZ`.
     :param input_noise: training-time Gaussian noise on the standardized kinematic inputs
-        (:func:`fit_ecn`), in feature standard deviations; 0 = none. Default 0.1: over three
-        seeds it raised the mean free-speed correlation on the sample bags (hip 0.89 -> 0.91,
-        knee 0.40 -> 0.45; docs/ecn_training.md); 0.3 did not.
+        (:func:`fit_ecn`, and the distillation's student fit), in feature standard deviations;
+        0 = none. Default :data:`method.INPUT_NOISE` (the three defaults were chosen on the
+        development data: :mod:`exo_sim.core.ecn.method`).
     :param ensemble: networks trained (seeds ``seed .. seed + ensemble - 1``) whose mean is
         distilled; 1 = the first seed's network alone is the teacher.
     :param distill_episodes: episodes of the distillation stage (:mod:`ecn_distill`); 0 = none
@@ -108,10 +109,10 @@ class TrainEcnConfig:
     w_reg: float = W_REG
     tolerance: float = 0.02
     min_iterations: int = 3
-    hip_offset_range_rad: tuple[float, float] = (0.0, 0.0)
+    hip_offset_range_rad: tuple[float, float] = method.HIP_OFFSET_RANGE_RAD
     mirror: bool = True
-    target_lowpass_hz: float | None = None
-    input_noise: float = 0.1
+    target_lowpass_hz: float | None = method.TARGET_LOWPASS_HZ
+    input_noise: float = method.INPUT_NOISE
     ensemble: int = 3
     distill_episodes: int = 30
     distill_steps: int = 6000

@@ -1,0 +1,21 @@
+"""Default regularization of ECN training, chosen on the development data (docs/validation.md).
+
+On the adult development sets (Winter's three cadences, OpenSim subject01 planar and 3-D) the
+simulation-trained level network transferred only when it was kept from fitting details of
+the simulation that real walking does not share: a ridge map of the simulated data transfers
+at a strong penalty and not at a weak one (``scripts/sim_ridge_transfer.py``), and a real
+adult's hip angle lies up to 20-25 deg below the simulated human's (more extension, less
+flexion). These three settings, measured one by one and together over seeds 0-2, are the
+defaults of :class:`~exo_sim.core.ecn.training.TrainEcnConfig` and of ``exo-sim train-ecn``:
+"""
+
+#: Gaussian noise on the standardized kinematic inputs of every minibatch, in feature standard
+#: deviations (for a linear map, input noise of variance s^2 acts as a ridge penalty of about
+#: N s^2 on N samples).
+INPUT_NOISE = 1.0
+#: Offset drawn per episode and added to the sensed hip angles (both legs), rad: covers the
+#: real adults' lower hip angles.
+HIP_OFFSET_RANGE_RAD = (-0.4, 0.0)
+#: Zero-phase low-pass cutoff of the biological moment targets, Hz (drops the simulated
+#: contact transients above it).
+TARGET_LOWPASS_HZ = 6.0
