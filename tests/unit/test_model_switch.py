@@ -47,12 +47,13 @@ def test_blend_keeps_the_per_period_bound_and_ends_on_the_new_model(gait, new_na
 
 
 def test_the_linear_ramp_would_break_the_bound(gait):
-    # why the weights are limited: the plain ramp moves faster than both models here
+    # why the weights are limited: the plain ramp moves faster than both models here (by
+    # 0.47 N*m per period with the shipped models; any excess breaks the bound)
     kin, sources = gait
     old = sources['ecn_level'].torque_nm(kin[100:160])
     new = sources['ecn_incline_5'].torque_nm(kin[100:160])
     w = np.minimum(1.0, np.arange(60) * PERIOD_S / 0.1)[:, None]
-    assert _per_period_excess((1 - w) * old + w * new, old, new) > 0.5
+    assert _per_period_excess((1 - w) * old + w * new, old, new) > 0.1
 
 
 def test_zero_blend_switches_at_once(gait):
@@ -92,10 +93,11 @@ def test_a_request_during_a_blend_starts_from_the_output(gait):
     new = sources['ecn_decline_10'].torque_nm(kin)
     assert switch.source.name == 'ecn_decline_10' and not switch.blending
     np.testing.assert_allclose(out[-10:], new[-10:], rtol=0, atol=1e-9)
-    # each step stays within the larger change of what was blended and the newest model
+    # each step stays within the larger change of what was blended and the newest model (the
+    # one-row and batched forward passes differ by rounding, ~1e-13 N*m)
     steps = np.abs(np.diff(out[100:], axis=0)).max()
     assert steps <= np.abs(np.diff(np.stack([sources[n].torque_nm(kin[100:]) for n in sources]),
-                                   axis=1)).max()
+                                   axis=1)).max() + 1e-9
 
 
 def test_finish_ends_a_blend_at_once(gait):
