@@ -44,7 +44,9 @@ def test_reset_and_step_shapes_follow_the_tables(env):
     assert 1.0 <= info['speed_mps'] <= 1.4 and obs[19] == pytest.approx(info['speed_mps'])
     obs, reward, term, trunc, step_info = env.step(np.zeros(6))
     assert obs.shape == (27,) and 0.0 <= reward <= 1.0
-    assert set(step_info['reward_terms']) == set(TERMS)
+    # every term its reward weighs (the planar heel term has weight 0 there and is not scored)
+    assert set(step_info['reward_terms']) == {name for name, w in MYOLEG_REWARD_SPEC.weights if w}
+    assert set(step_info['reward_terms']) <= set(TERMS)
     assert all(0.0 <= v <= 1.0 for v in step_info['reward_terms'].values())
     assert not term and not trunc
 

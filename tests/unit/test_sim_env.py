@@ -31,7 +31,7 @@ def test_spaces_and_step_shapes():
     obs, reward, term, trunc, info = env.step(np.zeros(6))
     assert obs.shape == (23,) and 0.0 <= reward <= 1.0
     assert set(info['reward_terms']) == {'pose', 'velocity', 'speed', 'upright', 'contact',
-                                         'grf', 'effort', 'moment'}
+                                         'grf', 'effort', 'moment', 'heel'}
     assert info['assist_force_n'] == 0.0
 
 
