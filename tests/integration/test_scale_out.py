@@ -1,5 +1,5 @@
-"""Scale-out on one machine, as processes: train-hcn survives a killed worker process, and a
-train-ecn grid writes one run folder per (terrain, seed).
+"""Scale-out on one machine, as processes: train-hcn survives a killed worker process (every
+rollout mode), and a train-ecn grid writes one run folder per (terrain, seed).
 """
 
 from __future__ import annotations
@@ -33,11 +33,12 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-@pytest.mark.parametrize('rollout', ['lockstep', 'worker'])
+@pytest.mark.parametrize('rollout', ['lockstep', 'worker', 'overlap'])
 def test_train_hcn_resumes_after_a_worker_process_is_killed(tmp_path, rollout):
     out = tmp_path / 'hcn'
     log = open(tmp_path / 'train.log', 'w+')
-    # 2 environments x 512 steps per rollout: 3 rollouts, the kill lands in one of them
+    # 2 environments x 512 steps per rollout: 3 rollouts, the kill lands in one of them (with
+    # overlap, from the first one on a worker is nearly always inside a segment in flight)
     proc = subprocess.Popen(['exo-sim', 'train-hcn', '--steps', '3072', '--n-envs', '2',
                              '--workers', '2', '--checkpoint-s', '1e9', '--out', str(out),
                              '--rollout', rollout],
@@ -63,6 +64,8 @@ def test_train_hcn_resumes_after_a_worker_process_is_killed(tmp_path, rollout):
     assert state['steps'] >= 3072
     rows = list(csv.DictReader(open(out / 'progress.csv')))
     assert int(rows[-1]['steps']) >= 3072
+    card = json.loads((out / 'policy_latest' / 'policy_card.json').read_text())
+    assert card['training']['config']['rollout'] == rollout
 
 
 @pytest.mark.skipif(default_policy_dir() is None, reason='no committed models/human_policy')
