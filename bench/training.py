@@ -50,6 +50,7 @@ import time
 
 from bench.common import progress
 from bench.stats import median
+from exo_sim.core.scale.workers import ROLLOUT_MODES
 
 #: rollouts per planar run (the first is not timed)
 ROLLOUTS = 9
@@ -185,8 +186,7 @@ def run(repeats: int = REPEATS, *, rollouts: int = ROLLOUTS, all_modes: bool = F
     runs = _alternate(runs_spec, repeats, rollouts, 'planar')
     rates = {k: median([r['steps_per_s'] for r in rs]) for k, rs in runs.items()}
     serial = rates['lockstep_workers_1']
-    modes = ('lockstep', 'worker', 'overlap')
-    two = [m for m in modes if f'{m}_workers_2' in rates]
+    two = [m for m in ROLLOUT_MODES if f'{m}_workers_2' in rates]
     best_mode = max(two, key=lambda m: rates[f'{m}_workers_2'])
     parallel = rates[f'{best_mode}_workers_2']
     ratio = parallel / serial
@@ -224,8 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--ray-address', default=None)
     parser.add_argument('--workers', type=int, default=2,
                         help='workers of the --ray-address run')
-    parser.add_argument('--rollout', choices=('lockstep', 'worker', 'overlap'),
-                        default='lockstep',
+    parser.add_argument('--rollout', choices=ROLLOUT_MODES, default='lockstep',
                         help='collection mode of the --ray-address run')
     parser.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
                         help='human model of the --ray-address run')

@@ -20,7 +20,8 @@ def add_rollout_option(p) -> None:
 
     docs/scaling.md describes the modes.
     """
-    p.add_argument('--rollout', choices=('lockstep', 'worker', 'overlap'), default='lockstep',
+    from exo_sim.core.scale.workers import ROLLOUT_MODES
+    p.add_argument('--rollout', choices=ROLLOUT_MODES, default='lockstep',
                    help='lockstep: the learner steps the workers\' environments every step '
                    '(weights independent of --workers; default); worker: each worker collects '
                    'its whole rollout with a copy of the policy (faster with several workers; '
