@@ -49,6 +49,10 @@ def _add_train(sub) -> None:
     p.add_argument('--corner-envs', type=int, default=0,
                    help='environments that draw small bodies, 1.7-2.0 m/s, +5/+10 deg '
                         'beyond the curriculum (train.CORNER_RANGES; default 0)')
+    p.add_argument('--gait-styles', action='store_true',
+                   help='draw a gait style per episode: the human follows a varied reference '
+                        '(hip offset and range, knee flexion, ankle offset, stride period; '
+                        'exo_sim.core.sim.reference.STYLE_RANGES; planar human)')
     p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
                    help='human model: planar (torque-driven; default) or myoleg (80 muscles: '
                         'a residual policy on its reference-tracking controller, random exo '
@@ -89,7 +93,7 @@ def _run_train(args) -> int:
               'late_slopes_deg': (tuple(float(v) for v in args.late_slopes.split(','))
                                   if args.late_slopes else None),
               'corner_envs': args.corner_envs, 'ray_address': args.ray_address,
-              'rollout': args.rollout,
+              'rollout': args.rollout, 'gait_styles': args.gait_styles,
               'human': args.human}
     if args.human == 'myoleg':
         # the residual starts near the controller alone: action noise std 0.22 (x 0.5 N*m/kg)

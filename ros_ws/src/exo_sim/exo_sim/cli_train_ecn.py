@@ -10,6 +10,7 @@ Examples::
 
 from __future__ import annotations
 
+import argparse
 import shlex
 import sys
 
@@ -52,6 +53,11 @@ def add_parser(sub) -> None:
     p.add_argument('--input-noise', type=float, default=method.INPUT_NOISE,
                    help='training-time Gaussian noise on the standardized kinematic inputs, in '
                    'feature standard deviations (default %(default)s; 0 = none)')
+    p.add_argument('--gait-styles', action=argparse.BooleanOptionalAction,
+                   default=method.GAIT_STYLES,
+                   help='draw a gait style per episode (the human follows a varied reference: '
+                   'hip offset and range, knee flexion, ankle offset, stride period; ranges '
+                   'exo_sim.core.sim.reference.STYLE_RANGES; default %(default)s)')
     p.add_argument('--ensemble', type=int, default=3,
                    help='networks trained with seeds SEED, SEED+1, ...; their mean is distilled '
                    'into the shipped one (default 3; 1 = one network)')
@@ -78,6 +84,7 @@ def run(args) -> int:
     """Train; exit 0 on success, 2 on bad settings or an unreadable policy."""
     from exo_sim.cli_options import resolve_workers
     from exo_sim.core.ecn.grid import parse_seeds, parse_terrains
+    from exo_sim.core.sim.reference import STYLE_RANGES
     from exo_sim.core.ecn.training import train_ecn, TrainEcnConfig
     from exo_sim.core.errors import ExoSimError
     if args.human != 'planar':
@@ -120,7 +127,9 @@ def run(args) -> int:
                              seed=args.seed, ensemble=args.ensemble,
                              hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                              target_lowpass_hz=args.target_lowpass_hz or None,
-                             input_noise=args.input_noise, command=command, workers=workers,
+                             input_noise=args.input_noise,
+                             style_ranges=STYLE_RANGES if args.gait_styles else None,
+                             command=command, workers=workers,
                              ray_address=args.ray_address, **size)
         if grid:
             return _run_grid(cfg, args, terrains, seeds, workers)

@@ -40,6 +40,7 @@ from exo_sim.core.hcn.env import body_from_size
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.hcn.policy import WalkPolicy
+from exo_sim.core.sim.reference import GaitStyle, GaitStyleRanges
 from exo_sim.core.walk.runner import SimRunner, WalkConfig
 
 #: Slope of each trained terrain, deg (incline positive); keys are the model_io terrains.
@@ -64,7 +65,10 @@ EcnPolicy = Callable[[np.ndarray], np.ndarray]
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """One collection episode. Speed m/s, slope deg, height m, mass kg, delay s, duration s."""
+    """One collection episode. Speed m/s, slope deg, height m, mass kg, delay s, duration s.
+
+    ``style``: the variation of the reference gait the human follows (default none).
+    """
 
     speed_mps: float
     slope_deg: float
@@ -74,23 +78,27 @@ class EpisodeSpec:
     seed: int
     duration_s: float
     hip_angle_offset_rad: float = 0.0
+    style: GaitStyle = GaitStyle()
 
 
 def draw_episode_specs(n_episodes: int, *, slope_deg: float, duration_s: float,
                        seed: int,
-                       hip_offset_range_rad: tuple[float, float] = (0.0, 0.0)
-                       ) -> list[EpisodeSpec]:
+                       hip_offset_range_rad: tuple[float, float] = (0.0, 0.0),
+                       style_ranges: GaitStyleRanges | None = None) -> list[EpisodeSpec]:
     """Draw ``n_episodes`` tasks with a fixed seed (same seed, same list).
 
     Speed ~ Normal(1.3, 0.35) clipped to [0.65, 2.0] m/s; body size fraction uniform in [0, 1]
     (53.6 kg / 1.55 m .. 97.1 kg / 1.94 m, linear); delay uniform in [0, 0.15] s except every
     4th episode (0, 4, 8, ...) at the default 0.025 s; hip angle offset uniform in
-    ``hip_offset_range_rad`` (rad, added to both hip angles the ECN sees).
+    ``hip_offset_range_rad`` (rad, added to both hip angles the ECN sees); with
+    ``style_ranges`` a gait style per episode (:meth:`GaitStyleRanges.draw`) from a generator
+    of its own, so the other fields are those drawn without styles.
     """
     if n_episodes < 1 or duration_s <= 0:
         raise ConfigError(f'need n_episodes >= 1 and duration_s > 0, got {n_episodes}, '
                           f'{duration_s}')
     rng = np.random.default_rng(seed)
+    style_rng = np.random.default_rng([seed, 1])
     specs = []
     for i in range(n_episodes):
         speed = float(np.clip(rng.normal(SPEED_MEAN_MPS, SPEED_SD_MPS), *SPEED_RANGE_MPS))
@@ -104,7 +112,9 @@ def draw_episode_specs(n_episodes: int, *, slope_deg: float, duration_s: float,
                                  height_m=round(height, 4), mass_kg=round(mass, 3),
                                  delay_s=round(delay, 4), seed=ep_seed,
                                  duration_s=float(duration_s),
-                                 hip_angle_offset_rad=round(offset, 4)))
+                                 hip_angle_offset_rad=round(offset, 4),
+                                 style=(style_ranges.draw(style_rng) if style_ranges is not None
+                                        else GaitStyle())))
     return specs
 
 
@@ -214,7 +224,7 @@ def collect_episode(spec: EpisodeSpec, policy: WalkPolicy | None, ecn: EcnPolicy
     """
     config = WalkConfig(speed_mps=spec.speed_mps, slope_deg=spec.slope_deg,
                         height_m=spec.height_m, mass_kg=spec.mass_kg,
-                        actuation_delay_s=spec.delay_s, seed=spec.seed)
+                        actuation_delay_s=spec.delay_s, seed=spec.seed, style=spec.style)
     runner = SimRunner(config, policy)
     dt = config.control_dt_s
     eff = effective_delay_s(spec.delay_s, config.physics_dt_s)

@@ -26,6 +26,7 @@ from exo_sim.core.ecn.dataset import collect_episode, draw_episode_specs, mirror
 from exo_sim.core.ecn.fit import fit_ecn, fold_scaler, InputScaler
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.hcn.policy import WalkPolicy
+from exo_sim.core.sim.reference import GaitStyleRanges
 
 #: a forward pass: (33,) or (B, 33) raw features -> (4,) or (B, 4) normalized torques
 EcnFunction = Callable[[np.ndarray], np.ndarray]
@@ -69,6 +70,7 @@ class DistillConfig:
     mirror: bool = True
     hip_offset_range_rad: tuple[float, float] = (0.0, 0.0)
     input_noise: float = 0.0
+    style_ranges: GaitStyleRanges | None = None
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.steps < 1 or self.batch_size < 1:
@@ -107,7 +109,8 @@ def collect_states(teacher: EcnFunction, policies: Sequence[WalkPolicy], slope_d
     """Raw (N, 33) features of walks with the teacher in the loop, and the number of falls."""
     specs = draw_episode_specs(cfg.episodes, slope_deg=slope_deg, duration_s=cfg.episode_s,
                                seed=cfg.data_seed,
-                               hip_offset_range_rad=cfg.hip_offset_range_rad)
+                               hip_offset_range_rad=cfg.hip_offset_range_rad,
+                               style_ranges=cfg.style_ranges)
     parts, falls = [], 0
     for e, spec in enumerate(specs):
         episode = collect_episode(spec, policies[e % len(policies)], teacher)

@@ -6,8 +6,12 @@ the simulation that real walking does not share: a ridge map of the simulated da
 at a strong penalty and not at a weak one (``scripts/sim_ridge_transfer.py``), and a real
 adult's hip angle lies up to 20-25 deg below the simulated human's (more extension, less
 flexion). These three settings, measured one by one and together over seeds 0-2, are the
-defaults of :class:`~exo_sim.core.ecn.training.TrainEcnConfig` and of ``exo-sim train-ecn``:
+defaults of :class:`~exo_sim.core.ecn.training.TrainEcnConfig` and of ``exo-sim train-ecn``
+(input noise, hip offset, target low-pass). Gait styles are a lever under measurement, off by
+default.
 """
+
+from exo_sim.core.sim.reference import GaitStyleRanges, STYLE_RANGES
 
 #: Gaussian noise on the standardized kinematic inputs of every minibatch, in feature standard
 #: deviations (for a linear map, input noise of variance s^2 acts as a ridge penalty of about
@@ -19,3 +23,14 @@ HIP_OFFSET_RANGE_RAD = (-0.4, 0.0)
 #: Zero-phase low-pass cutoff of the biological moment targets, Hz (drops the simulated
 #: contact transients above it).
 TARGET_LOWPASS_HZ = 6.0
+
+#: Whether ``exo-sim train-ecn`` draws a gait style per episode by default (``--gait-styles`` /
+#: ``--no-gait-styles``): the simulated human follows a varied reference
+#: (:data:`~exo_sim.core.sim.reference.STYLE_RANGES`), so the training kinematics, and the
+#: moments the physics gives for them, cover more than one normative gait.
+GAIT_STYLES = False
+
+
+def default_style_ranges() -> GaitStyleRanges | None:
+    """Return the gait style ranges of a default training run (STYLE_RANGES, None when off)."""
+    return STYLE_RANGES if GAIT_STYLES else None

@@ -54,6 +54,7 @@ from exo_sim.core.ecn.fit import (evaluate_loss, fit_ecn, fold_scaler, InputScal
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.workers import check_ray_address, check_workers
 from exo_sim.core.walk.runner import resolve_policy
+from exo_sim.core.sim.reference import GaitStyleRanges
 from exo_sim.core.sim.sensors import PELVIS_TILT_RAD
 
 
@@ -79,6 +80,9 @@ class TrainEcnConfig:
     :param target_lowpass_hz: zero-phase low-pass cutoff of the biological moment series
         before the pairing, Hz (``ecn_dataset.lowpass``); None = raw simulated moments.
         Default :data:`method.TARGET_LOWPASS_HZ`.
+    :param style_ranges: gait style ranges drawn per episode (the human follows a varied
+        reference gait, :class:`~exo_sim.core.sim.reference.GaitStyleRanges`); None = the
+        unvaried reference. Default :func:`method.default_style_ranges`.
     :param input_noise: training-time Gaussian noise on the standardized kinematic inputs
         (:func:`fit_ecn`, and the distillation's student fit), in feature standard deviations;
         0 = none. Default :data:`method.INPUT_NOISE` (the three defaults were chosen on the
@@ -113,6 +117,7 @@ class TrainEcnConfig:
     mirror: bool = True
     target_lowpass_hz: float | None = method.TARGET_LOWPASS_HZ
     input_noise: float = method.INPUT_NOISE
+    style_ranges: GaitStyleRanges | None = method.default_style_ranges()
     ensemble: int = 3
     distill_episodes: int = 30
     distill_steps: int = 6000
@@ -150,7 +155,7 @@ class TrainEcnConfig:
                              steps=self.distill_steps, batch_size=self.batch_size,
                              learning_rate=self.learning_rate, seed=self.seed,
                              mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad,
-                             input_noise=self.input_noise)
+                             input_noise=self.input_noise, style_ranges=self.style_ranges)
 
 
 def _rms(x: np.ndarray) -> float:
@@ -220,7 +225,8 @@ def _train_member(cfg: TrainEcnConfig, seed: int, pool: list, slope: float,
         t_it = time.perf_counter()
         specs = draw_episode_specs(cfg.episodes, slope_deg=slope, duration_s=cfg.episode_s,
                                    seed=seed * 1000 + it,
-                                   hip_offset_range_rad=cfg.hip_offset_range_rad)
+                                   hip_offset_range_rad=cfg.hip_offset_range_rad,
+                                   style_ranges=cfg.style_ranges)
 
         def report(e: int, episode: EpisodeData, it: int = it) -> None:
             spec = episode.spec
@@ -377,6 +383,8 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
              'sha256_policy_safetensors': file_sha256(Path(p.card.get('path'))
                                                       / 'policy.safetensors'),
              'training_steps': p.card.get('training', {}).get('steps')} for p in pool[1:]],
+        'gait_styles': (None if cfg.style_ranges is None else
+                        {name: list(r) for name, r in cfg.style_ranges.items()}),
         'input_scaling': 'standardized during training, folded into layer 1 at export',
         'mirror_augmentation': cfg.mirror,
         'target_lowpass_hz': cfg.target_lowpass_hz,

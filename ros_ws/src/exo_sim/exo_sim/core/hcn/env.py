@@ -60,7 +60,8 @@ import numpy as np
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.hcn.reward import heel_first_score, REWARD_VERSION, reward_spec, RewardSpec
 from exo_sim.core.sim.anthropometry import MAX_HEIGHT_M, MAX_MASS_KG, MIN_HEIGHT_M, MIN_MASS_KG
-from exo_sim.core.sim.reference import ReferenceGait, ReferenceLibrary
+from exo_sim.core.sim.reference import (GaitStyle, GaitStyleRanges, ReferenceGait,
+                                        ReferenceLibrary)
 from exo_sim.core.sim.simulator import HumanSim, SimConfig, StepInfo
 from exo_sim.core.sim.speed_regulator import SpeedRegulator, SpeedRegulatorConfig
 
@@ -93,12 +94,15 @@ class TaskRanges:
     :param size: (lo, hi) body size fraction; (0.5, 0.5) = median body.
     :param slow_fraction: probability of drawing the speed from the slowest
         ``SLOW_BAND_MPS`` of the range instead of the whole range (0 = plain uniform).
+    :param styles: gait style ranges drawn per episode (the reference the human follows,
+        :class:`~exo_sim.core.sim.reference.GaitStyleRanges`); None = the unvaried reference.
     """
 
     speed_mps: tuple[float, float] = (1.2, 1.2)
     slopes_deg: tuple[float, ...] = (0.0,)
     size: tuple[float, float] = (0.5, 0.5)
     slow_fraction: float = 0.0
+    styles: GaitStyleRanges | None = None
 
     def __post_init__(self) -> None:
         lo, hi = self.speed_mps
@@ -169,6 +173,7 @@ class ExoWalkEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (len(ACTION_NAMES),), np.float32)
         self.sim: HumanSim | None = None
         self.gait: ReferenceGait | None = None
+        self.style = GaitStyle()  # the episode's variation of the reference gait
         self.speed_mps = 1.2  # the policy's speed input (obs 19), m/s
         self.command_mps = 1.2  # the commanded speed of the episode, m/s
         self.stride_speed_mps = 1.2
@@ -198,7 +203,10 @@ class ExoWalkEnv(gym.Env):
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Draw (or take from ``options``: speed_mps, slope_deg, height_m, mass_kg, phase) a task.
 
-        Initializes at the reference pose and velocities of the drawn phase (RSI).
+        ``options['style']`` (a :class:`~exo_sim.core.sim.reference.GaitStyle`) varies the
+        reference gait for the episode (default: drawn from ``ranges.styles``, or
+        the unvaried reference without them). Initializes at the
+        reference pose and velocities of the drawn phase (RSI).
         """
         super().reset(seed=seed)
         opts = options or {}
@@ -219,7 +227,11 @@ class ExoWalkEnv(gym.Env):
             self.sim = self.sim_factory(cfg)
             self._body_key = key
         self.sim.set_slope(self.slope_deg)
-        self.gait = self.library.gait(self.speed_mps, self.sim.body.leg_length_m)
+        style = opts.get('style')
+        if style is None:
+            style = r.styles.draw(rng) if r.styles is not None else GaitStyle()
+        self.style = style
+        self.gait = self.library.gait(self.speed_mps, self.sim.body.leg_length_m, self.style)
         default_phase = rng.uniform(0.0, 1.0) if self.random_phase_init else 0.0
         self.phase = float(opts.get('phase', default_phase))
         q, qd = self.gait.joint_targets(self.phase)
@@ -243,7 +255,7 @@ class ExoWalkEnv(gym.Env):
         """
         if speed_mps != self.speed_mps:
             self.speed_mps = speed_mps
-            self.gait = self.library.gait(speed_mps, self.sim.body.leg_length_m)
+            self.gait = self.library.gait(speed_mps, self.sim.body.leg_length_m, self.style)
 
     def reference_targets(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the reference joint angles and velocities (6,) at the current phase."""

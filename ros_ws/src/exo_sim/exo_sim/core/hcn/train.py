@@ -48,6 +48,7 @@ import time
 import numpy as np
 
 from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, TaskRanges
+from exo_sim.core.sim.reference import STYLE_RANGES
 from exo_sim.core.hcn.reward import REWARD_VERSION
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.workers import check_ray_address, check_rollout_mode, check_workers
@@ -101,6 +102,9 @@ class TrainConfig:
     late_slopes_deg: tuple[float, ...] | None = None
     #: environments (the last ones) that draw from CORNER_RANGES beyond the curriculum
     corner_envs: int = 0
+    #: every environment draws a gait style per episode (sim.reference.STYLE_RANGES): the
+    #: human learns to follow varied references (planar human)
+    gait_styles: bool = False
     #: processes (or Ray actors) stepping the environments, at most n_envs are used; the
     #: trained weights do not depend on it (exo_sim.core.scale.vec_env)
     workers: int = 1
@@ -124,6 +128,8 @@ class TrainConfig:
         if self.human == 'myoleg' and self.speed_regulation:
             raise ConfigError('speed_regulation is not available for the myoleg human (its '
                               'controller takes the commanded speed)')
+        if self.gait_styles and self.human != 'planar':
+            raise ConfigError('gait_styles is available for the planar human only')
         if not 0 <= self.corner_envs < self.n_envs:
             raise ConfigError(f'corner_envs must be in [0, n_envs - 1] = [0, {self.n_envs - 1}]'
                               f', got {self.corner_envs}')
@@ -168,7 +174,8 @@ def ranges_per_env(p: float, cfg: TrainConfig) -> list[TaskRanges]:
     """Task ranges of each environment at training fraction p (see ``corner_envs``)."""
     base = ranges_for(p, cfg)
     corner = cfg.corner_envs if stage_for(p)[0] >= 3 else 0
-    return [base] * (cfg.n_envs - corner) + [CORNER_RANGES] * corner
+    corner_ranges = replace(CORNER_RANGES, styles=base.styles)
+    return [base] * (cfg.n_envs - corner) + [corner_ranges] * corner
 
 
 def ranges_for(p: float, cfg: TrainConfig) -> TaskRanges:
@@ -176,6 +183,8 @@ def ranges_for(p: float, cfg: TrainConfig) -> TaskRanges:
     stage, ranges = stage_for(p)
     if stage >= 3 and cfg.late_slopes_deg:
         ranges = replace(ranges, slopes_deg=tuple(cfg.late_slopes_deg))
+    if cfg.gait_styles:
+        ranges = replace(ranges, styles=STYLE_RANGES)
     return ranges
 
 

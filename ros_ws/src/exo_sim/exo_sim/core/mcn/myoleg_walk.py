@@ -245,7 +245,8 @@ class MyoLegRunner:
             compensate_activation=compensate_activation)
         leg_length_m = 0.530 * config.height_m  # Winter's hip-to-sole fraction of height
         #: reference gait of the commanded speed (summaries compare with it)
-        self.command_gait = ReferenceLibrary().gait(config.speed_mps, leg_length_m)
+        self.command_gait = ReferenceLibrary().gait(config.speed_mps, leg_length_m,
+                                                    config.style)
         self.controller = ResidualController(ReferenceTrackingController(
             self.command_gait, self.sim.body.mass_kg, gains))
         self._exo_cmd = np.zeros(len(EXO_JOINTS))

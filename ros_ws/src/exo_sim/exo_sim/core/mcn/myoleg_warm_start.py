@@ -1,8 +1,9 @@
 """Warm-start a PPO run folder from an exported human policy (MyoLeg or planar), to train it on.
 
 ``python -m exo_sim.core.mcn.myoleg_warm_start POLICY RUN [--warmup-steps N] [--human planar
---reward-version V --speed-regulation --corner-envs K]`` writes into ``RUN`` what ``exo-sim
-train-hcn [--human myoleg] --resume --out RUN`` (with the same options) continues from
+--reward-version V --speed-regulation --corner-envs K --gait-styles]`` writes into ``RUN``
+what ``exo-sim train-hcn [--human myoleg] --resume --out RUN`` (with the same options)
+continues from
 (``checkpoints/ppo_<steps>.zip``, ``vecnorm_<steps>.json``, ``train_state.json``; the layout of
 :mod:`exo_sim.core.hcn.train`). A committed policy is only the safetensors export (actor mean
 and observation statistics), not an SB3 checkpoint, so:
@@ -42,13 +43,14 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
                curriculum_steps: int | None = None,
                total_steps: int = 10_000_000, human: str = 'myoleg',
                reward_version: int | None = None, speed_regulation: bool = False,
-               corner_envs: int = 0, log_std_init: float = -1.5) -> dict:
+               corner_envs: int = 0, log_std_init: float = -1.5,
+               gait_styles: bool = False) -> dict:
     """Write a resumable run folder whose actor is ``policy_dir``'s (see the module docstring).
 
     :param human: 'myoleg' or 'planar' (the policy's human model).
     :param curriculum_steps: None = the card's ``training.curriculum_steps``, else 150,000.
-    :param reward_version, speed_regulation, corner_envs: planar training settings, as the
-        resumed ``train-hcn`` gets them (None = the default reward version).
+    :param reward_version, speed_regulation, corner_envs, gait_styles: planar training
+        settings, as the resumed ``train-hcn`` gets them (None = the default reward version).
     :param log_std_init: log standard deviation of the new actor's exploration noise (the
         export holds only the mean), in action units; a fine-tune of a converged policy
         wants it small, or the noise makes it fall while it learns.
@@ -78,7 +80,7 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
     cfg = T.TrainConfig(out_dir=str(run), total_steps=total_steps, n_envs=n_envs,
                         workers=workers, n_steps=n_steps, batch_size=min(512, n_steps * n_envs),
                         log_std_init=log_std_init, human=human, speed_regulation=speed_regulation,
-                        corner_envs=corner_envs, **extra)
+                        corner_envs=corner_envs, gait_styles=gait_styles, **extra)
     venv = VecNormalize(make_vec_env([_env_builder(cfg, i) for i in range(n_envs)],
                                      workers=workers),
                         norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
@@ -165,13 +167,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--reward-version', type=int, default=None)
     p.add_argument('--speed-regulation', action='store_true')
     p.add_argument('--corner-envs', type=int, default=0)
+    p.add_argument('--gait-styles', action='store_true')
     p.add_argument('--log-std-init', type=float, default=-1.5,
                    help='log std of the exploration noise, action units (default -1.5)')
     a = p.parse_args(argv)
     state = warm_start(a.policy, a.run, warmup_steps=a.warmup_steps, n_envs=a.n_envs,
                        workers=a.workers, curriculum_steps=a.curriculum_steps, human=a.human,
                        reward_version=a.reward_version, speed_regulation=a.speed_regulation,
-                       corner_envs=a.corner_envs, log_std_init=a.log_std_init)
+                       corner_envs=a.corner_envs, log_std_init=a.log_std_init,
+                       gait_styles=a.gait_styles)
     print(f"warm start written: {state['last_checkpoint']} at {state['steps']} steps")
     return 0
 

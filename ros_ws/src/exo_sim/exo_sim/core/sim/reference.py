@@ -20,6 +20,12 @@ stride_length / v. At 1.2 m/s for a 1.745 m body this is 1.36 m and 0.88 strides
 
 Curves are fitted with a periodic Fourier series (:data:`N_HARMONICS`) so that angle and angular
 velocity can be evaluated at any phase.
+
+Gait styles (:class:`GaitStyle`): one walker's variation of the reference (hip offset and range,
+knee flexion, ankle offset, stride period at the same speed), applied to the fitted curves by
+:meth:`ReferenceLibrary.gait`; :class:`GaitStyleRanges` draws them per episode, so that
+simulated walkers cover more of the space of real walking than the one normative gait. The
+reference moments are not changed.
 """
 
 from __future__ import annotations
@@ -171,6 +177,85 @@ class ReferenceGait:
         return phases < STANCE_FRACTION
 
 
+@dataclass(frozen=True)
+class GaitStyle:
+    """A variation of the reference gait; the defaults change nothing.
+
+    :param hip_offset_rad: added to the reference hip angle, rad (flexion positive).
+    :param hip_range_scale: the hip curve scaled about its cycle mean (1 = unchanged).
+    :param knee_scale: the knee flexion curve scaled about straight (0 rad): stance and swing
+        flexion together.
+    :param ankle_offset_rad: added to the reference ankle angle, rad (dorsiflexion positive).
+    :param stride_period_scale: stride period factor at the same speed (> 1: longer, slower
+        strides; < 1: a higher cadence).
+    """
+
+    hip_offset_rad: float = 0.0
+    hip_range_scale: float = 1.0
+    knee_scale: float = 1.0
+    ankle_offset_rad: float = 0.0
+    stride_period_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ('hip_range_scale', 'knee_scale', 'stride_period_scale'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.5 <= value <= 2.0):
+                raise ReferenceDataError(f'gait style {name} must lie in [0.5, 2], got {value}')
+        for name in ('hip_offset_rad', 'ankle_offset_rad'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and abs(value) <= 0.5):
+                raise ReferenceDataError(f'gait style {name} must lie in [-0.5, 0.5] rad, got '
+                                         f'{value}')
+
+    def apply(self, angle_coef: np.ndarray, stride_period_s: float
+              ) -> tuple[np.ndarray, float]:
+        """Styled (3, 2H+1) hip/knee/ankle Fourier coefficients (rad) and stride period (s)."""
+        coef = np.array(angle_coef, dtype=float)
+        coef[0, 1:] *= self.hip_range_scale
+        coef[0, 0] += self.hip_offset_rad
+        coef[1] *= self.knee_scale
+        coef[2, 0] += self.ankle_offset_rad
+        return coef, stride_period_s * self.stride_period_scale
+
+
+@dataclass(frozen=True)
+class GaitStyleRanges:
+    """Uniform ranges of the :class:`GaitStyle` fields, (low, high) each, same units."""
+
+    hip_offset_rad: tuple[float, float] = (0.0, 0.0)
+    hip_range_scale: tuple[float, float] = (1.0, 1.0)
+    knee_scale: tuple[float, float] = (1.0, 1.0)
+    ankle_offset_rad: tuple[float, float] = (0.0, 0.0)
+    stride_period_scale: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for name, (lo, hi) in self.items():
+            if not lo <= hi:
+                raise ReferenceDataError(f'gait style range {name} must have low <= high, got '
+                                         f'({lo}, {hi})')
+        GaitStyle(**{name: lo for name, (lo, _) in self.items()})
+        GaitStyle(**{name: hi for name, (_, hi) in self.items()})
+
+    def items(self) -> list[tuple[str, tuple[float, float]]]:
+        """(field name, (low, high)) in the order of :class:`GaitStyle`'s fields."""
+        return [(name, tuple(getattr(self, name))) for name in GaitStyle.__dataclass_fields__]
+
+    def draw(self, rng: np.random.Generator) -> GaitStyle:
+        """One style, each field uniform in its range (rounded to 4 decimals)."""
+        return GaitStyle(**{name: round(float(rng.uniform(lo, hi)), 4)
+                            for name, (lo, hi) in self.items()})
+
+
+#: The walker variations the project trains with (``exo-sim train-hcn --gait-styles``,
+#: ``exo-sim train-ecn --gait-styles``): hip offset +/- 0.1 rad and range x0.85-1.15, knee
+#: x0.9-1.25, ankle offset +/- 0.08 rad, stride period x0.9-1.1. Within them the human policy
+#: of 21.4 M steps walks 15 s without a fall at 0.8, 1.2 and 1.8 m/s (a knee scale of 0.8 made
+#: it fall at 0.8-1.2 m/s).
+STYLE_RANGES = GaitStyleRanges(hip_offset_rad=(-0.1, 0.1), hip_range_scale=(0.85, 1.15),
+                               knee_scale=(0.9, 1.25), ankle_offset_rad=(-0.08, 0.08),
+                               stride_period_scale=(0.9, 1.1))
+
+
 class ReferenceLibrary:
     """Loads the file once and builds :class:`ReferenceGait` per speed and leg length."""
 
@@ -188,8 +273,9 @@ class ReferenceLibrary:
         self._angle_coef = fit(np.stack(ang))   # (5 classes, 3, 2H+1)
         self._moment_coef = fit(np.stack(mom))
 
-    def gait(self, speed_mps: float, leg_length_m: float) -> ReferenceGait:
-        """Build the reference for a commanded speed (> 0) and leg length (m)."""
+    def gait(self, speed_mps: float, leg_length_m: float,
+             style: GaitStyle | None = None) -> ReferenceGait:
+        """Build the reference for a commanded speed (> 0), leg length (m) and gait style."""
         if not speed_mps > 0.0:
             raise ReferenceDataError(f'speed must be > 0 m/s, got {speed_mps}')
         v_hat = speed_mps / math.sqrt(GRAVITY_MPS2 * leg_length_m)
@@ -199,5 +285,7 @@ class ReferenceLibrary:
         angle = (1 - w) * self._angle_coef[i] + w * self._angle_coef[i + 1]
         moment = (1 - w) * self._moment_coef[i] + w * self._moment_coef[i + 1]
         period = stride_length_m(speed_mps, leg_length_m) / speed_mps
+        if style is not None and style != GaitStyle():
+            angle, period = style.apply(angle, period)
         return ReferenceGait(speed_mps=speed_mps, stride_period_s=period,
                              angle_coef=angle, moment_coef=moment)

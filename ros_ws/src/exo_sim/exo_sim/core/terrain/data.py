@@ -23,7 +23,7 @@ fall ends the walk; the last 0.3 s before it are dropped.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 import json
 import os
 from pathlib import Path
@@ -107,7 +107,7 @@ def transition_walks(seed: int, per_ramp: int, duration_s: float) -> list[Terrai
     for q, spec in enumerate(specs):
         ramp = ramps[q % len(ramps)]
         for part, terrain in enumerate(('level', ramp, 'level')):
-            episode = EpisodeSpec(**{**asdict(spec), 'slope_deg': TERRAIN_SLOPES_DEG[terrain]})
+            episode = replace(spec, slope_deg=TERRAIN_SLOPES_DEG[terrain])
             walks.append(TerrainWalk(terrain=terrain, split='transition', data_seed=seed,
                                      index=q, episode=episode,
                                      policy=POLICY_NAMES[q % len(POLICY_NAMES)],

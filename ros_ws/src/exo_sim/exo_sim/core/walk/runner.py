@@ -21,6 +21,7 @@ from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, TaskRanges
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.sim.model_builder import EXO_JOINTS, LEG_JOINTS
 from exo_sim.core.hcn.policy import load_policy, WalkPolicy
+from exo_sim.core.sim.reference import GaitStyle
 from exo_sim.core.sim.sensors import sensed_angles
 from exo_sim.core.sim.simulator import HumanSim, SimConfig
 from exo_sim.core.sim.speed_regulator import SpeedRegulatorConfig
@@ -40,6 +41,8 @@ class WalkConfig:
         speed follows ``speed_mps`` (:mod:`exo_sim.core.sim.speed_regulator`), within the speed
         input range the policy was trained on (:func:`speed_input_range_mps`); False = the
         policy gets ``speed_mps`` unchanged.
+    :param style: variation of the reference gait the human follows
+        (:class:`~exo_sim.core.sim.reference.GaitStyle`; the default changes nothing).
     """
 
     speed_mps: float = 1.2
@@ -51,6 +54,7 @@ class WalkConfig:
     control_dt_s: float = 0.01
     physics_dt_s: float = 0.002
     speed_regulation: bool = True
+    style: GaitStyle = GaitStyle()
 
     def __post_init__(self) -> None:
         if not 0.3 <= self.speed_mps <= 3.0:
@@ -159,7 +163,7 @@ class SimRunner:
         c = self.config
         self.obs, _ = self.env.reset(seed=c.seed + self.resets, options={
             'speed_mps': c.speed_mps, 'slope_deg': c.slope_deg, 'height_m': c.height_m,
-            'mass_kg': c.mass_kg, 'phase': 0.0})
+            'mass_kg': c.mass_kg, 'phase': 0.0, 'style': c.style})
         self.resets += 1
         self.fell = False
         return self.obs
