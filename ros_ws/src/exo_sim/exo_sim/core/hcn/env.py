@@ -204,9 +204,9 @@ class ExoWalkEnv(gym.Env):
         """Draw (or take from ``options``: speed_mps, slope_deg, height_m, mass_kg, phase) a task.
 
         ``options['style']`` (a :class:`~exo_sim.core.sim.reference.GaitStyle`) varies the
-        reference gait for the episode (default: drawn from ``ranges.styles``, or
-        the unvaried reference without them). Initializes at the
-        reference pose and velocities of the drawn phase (RSI).
+        reference gait for the episode (default: drawn from ``ranges.styles``, or the unvaried
+        reference without them). Initializes at the reference pose and velocities of the drawn
+        phase (RSI).
         """
         super().reset(seed=seed)
         opts = options or {}
