@@ -1,22 +1,24 @@
-"""Default regularization of ECN training, chosen on the development data (docs/validation.md).
+"""Default ECN training method, chosen on the development data (docs/validation.md).
 
 On the adult development sets (Winter's three cadences, OpenSim subject01 planar and 3-D) the
 simulation-trained level network transferred only when it was kept from fitting details of
 the simulation that real walking does not share: a ridge map of the simulated data transfers
 at a strong penalty and not at a weak one (``scripts/sim_ridge_transfer.py``), and a real
 adult's hip angle lies up to 20-25 deg below the simulated human's (more extension, less
-flexion). These three settings, measured one by one and together over seeds 0-2, are the
-defaults of :class:`~exo_sim.core.ecn.training.TrainEcnConfig` and of ``exo-sim train-ecn``
-(input noise, hip offset, target low-pass). Gait styles are a lever under measurement, off by
-default.
+flexion). Varied gaits (gait styles) make the simulated kinematics-to-moment map one that
+transfers at the knee too (the same diagnostic with styles), and strong input noise keeps the
+network close to it. These four settings, measured one by one and together over seeds 0-2,
+are the defaults of :class:`~exo_sim.core.ecn.training.TrainEcnConfig` and of ``exo-sim
+train-ecn``: input noise, hip offset, target low-pass and gait styles.
 """
 
 from exo_sim.core.sim.reference import GaitStyleRanges, STYLE_RANGES
 
 #: Gaussian noise on the standardized kinematic inputs of every minibatch, in feature standard
 #: deviations (for a linear map, input noise of variance s^2 acts as a ridge penalty of about
-#: N s^2 on N samples).
-INPUT_NOISE = 1.0
+#: N s^2 on N samples). With gait styles 2.0 (the largest allowed) and 1.5 gave the same mean
+#: over seeds 0-2 and 1.0 far less (docs/validation.md, "Gait styles").
+INPUT_NOISE = 2.0
 #: Offset drawn per episode and added to the sensed hip angles (both legs), rad: covers the
 #: real adults' lower hip angles.
 HIP_OFFSET_RANGE_RAD = (-0.4, 0.0)
@@ -28,7 +30,7 @@ TARGET_LOWPASS_HZ = 6.0
 #: ``--no-gait-styles``): the simulated human follows a varied reference
 #: (:data:`~exo_sim.core.sim.reference.STYLE_RANGES`), so the training kinematics, and the
 #: moments the physics gives for them, cover more than one normative gait.
-GAIT_STYLES = False
+GAIT_STYLES = True
 
 
 def default_style_ranges() -> GaitStyleRanges | None:
