@@ -301,3 +301,16 @@ def test_fitting_primitives_import_neither_training_nor_distillation():
 
     assert 'exo_sim.core.ecn.training' not in imported(distill)
     assert not {'exo_sim.core.ecn.training', 'exo_sim.core.ecn.distill'} & imported(fit)
+
+
+def test_train_ecn_all_jobs_take_the_per_terrain_ensemble(tmp_path):
+    from exo_sim.core.ecn import method, train_all
+    jobs = train_all.terrain_jobs(tmp_path / 'models', tmp_path / 'runs')
+    by_terrain = {job.config.terrain: job.config for job in jobs}
+    assert set(by_terrain) == set(train_all.TERRAIN_ORDER)
+    for terrain, cfg in by_terrain.items():
+        expected = method.ENSEMBLE_BY_TERRAIN.get(terrain, TrainEcnConfig.ensemble)
+        assert cfg.ensemble == expected
+        # the card's command reproduces the run
+        assert (f'--ensemble {expected}' in cfg.command) == (terrain in method.ENSEMBLE_BY_TERRAIN)
+    assert by_terrain['level'].ensemble == 9 and by_terrain['incline_5'].ensemble == 3

@@ -120,3 +120,14 @@ def test_bad_settings_are_refused(gait):
         sources['ecn_level'].torque_nm(np.zeros(33))
     with pytest.raises(ValueError, match=r'\(N, 4\)'):
         blend_sequences(np.zeros((3, 4)), np.zeros((2, 4)), PERIOD_S, 0.1)
+
+
+def test_weights_reach_exactly_one_after_blend_s():
+    # ten steps of 0.1 sum to 1 - 1.1e-16 in floating point: the weight must still end at 1,
+    # so the output becomes the new torque itself and not a rounding-level mix of both
+    # (both torques rise 1 N*m per period, so the bound lets every step take its full 0.1)
+    blend = TorqueBlend(0.01, 0.1)
+    outputs = [blend.step(np.full(4, 3.0 + k), np.full(4, 1.0 + k)) for k in range(11)]
+    assert blend.done and blend.periods == 11
+    np.testing.assert_array_equal(outputs[-1], np.full(4, 11.0))
+    assert (blend.weight == 1.0).all()

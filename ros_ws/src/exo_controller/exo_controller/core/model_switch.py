@@ -45,6 +45,10 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 #: Slack below the bound left for rounding, N*m (keeps the bound true in floating point).
 _BOUND_MARGIN_NM = 1e-12
+#: A weight this close to 1 is 1: ten steps of 0.1 sum to 1 - 1.1e-16, and a weight left there
+#: would mix old and new in rounding only (changing the output by at most 4e-16 x the gap,
+#: far inside the margin).
+_WEIGHT_SNAP = 4.0 * np.finfo(np.float64).eps
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,8 @@ def blend_weight_step(weight: np.ndarray, old_nm: np.ndarray, new_nm: np.ndarray
     with np.errstate(divide='ignore', invalid='ignore'):
         step = np.where(gap == 0, max_step, room / np.abs(gap))
     step = np.clip(step, 0.0, max_step)
-    return np.minimum(weight + step, 1.0)
+    weight = weight + step
+    return np.where(weight >= 1.0 - _WEIGHT_SNAP, 1.0, weight)
 
 
 class TorqueBlend:

@@ -36,3 +36,10 @@ GAIT_STYLES = True
 def default_style_ranges() -> GaitStyleRanges | None:
     """Return the gait style ranges of a default training run (STYLE_RANGES, None when off)."""
     return STYLE_RANGES if GAIT_STYLES else None
+
+
+#: Seeds distilled into the shipped network, per terrain (``exo-sim train-ecn-all``; other
+#: terrains get ``exo-sim train-ecn``'s default of 3). The level network is the one checked on
+#: real walking, where the knee depends on the seed (three-seed ensembles 0.58 / 0.72 / 0.70 on
+#: the development sets): nine seeds average that out.
+ENSEMBLE_BY_TERRAIN = {'level': 9}

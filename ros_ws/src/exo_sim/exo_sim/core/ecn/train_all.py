@@ -1,7 +1,8 @@
 """Train the five terrain ECNs with the shipped settings, the way the shipped ones were made.
 
 Every terrain is one :func:`~exo_sim.core.ecn.training.train_ecn` run with the default settings
-(three seeds distilled into one network; the regularization of :mod:`exo_sim.core.ecn.method`)
+(the seeds of :data:`~exo_sim.core.ecn.method.ENSEMBLE_BY_TERRAIN`, else three, distilled into
+one network; the regularization of :mod:`exo_sim.core.ecn.method`)
 and one human policy (default :data:`MAIN_POLICY`, the committed ``models/human_policy``;
 ``extra_policies`` adds gait styles, none by default). Terrain
 ``T`` writes ``<models>/ecn_T`` and logs into ``<runs>/T/`` (``train.log``, ``result.json``,
@@ -33,6 +34,7 @@ def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY
     :raises ConfigError: bad settings.
     """
     from exo_sim.core.ecn.grid import EcnJob
+    from exo_sim.core.ecn import method
     from exo_sim.core.ecn.training import TrainEcnConfig
     jobs = []
     for terrain in terrains:
@@ -40,10 +42,15 @@ def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY
         argv = ['--terrain', terrain, '--policy', policy, '--out', str(out), '--log', str(log)]
         for extra in extra_policies:
             argv += ['--extra-policy', extra]
+        ensemble = {}
+        if terrain in method.ENSEMBLE_BY_TERRAIN:
+            ensemble = {'ensemble': method.ENSEMBLE_BY_TERRAIN[terrain]}
+            argv += ['--ensemble', str(ensemble['ensemble'])]
         cfg = TrainEcnConfig(terrain=terrain, out_dir=str(out), log_dir=str(log), policy=policy,
                              extra_policies=tuple(extra_policies), workers=workers,
                              command='exo-sim train-ecn ' + ' '.join(shlex.quote(a)
-                                                                     for a in argv))
+                                                                     for a in argv),
+                             **ensemble)
         jobs.append(EcnJob(run_dir=str(log), config=replace(cfg, **settings)))
     return jobs
 
