@@ -42,15 +42,14 @@ def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY
         argv = ['--terrain', terrain, '--policy', policy, '--out', str(out), '--log', str(log)]
         for extra in extra_policies:
             argv += ['--extra-policy', extra]
-        ensemble = {}
+        ensemble = method.ENSEMBLE_BY_TERRAIN.get(terrain, TrainEcnConfig.ensemble)
         if terrain in method.ENSEMBLE_BY_TERRAIN:
-            ensemble = {'ensemble': method.ENSEMBLE_BY_TERRAIN[terrain]}
-            argv += ['--ensemble', str(ensemble['ensemble'])]
+            argv += ['--ensemble', str(ensemble)]
         cfg = TrainEcnConfig(terrain=terrain, out_dir=str(out), log_dir=str(log), policy=policy,
                              extra_policies=tuple(extra_policies), workers=workers,
+                             ensemble=ensemble,
                              command='exo-sim train-ecn ' + ' '.join(shlex.quote(a)
-                                                                     for a in argv),
-                             **ensemble)
+                                                                     for a in argv))
         jobs.append(EcnJob(run_dir=str(log), config=replace(cfg, **settings)))
     return jobs
 

@@ -285,7 +285,7 @@ class ReferenceLibrary:
         angle = (1 - w) * self._angle_coef[i] + w * self._angle_coef[i + 1]
         moment = (1 - w) * self._moment_coef[i] + w * self._moment_coef[i + 1]
         period = stride_length_m(speed_mps, leg_length_m) / speed_mps
-        if style is not None and style != GaitStyle():
+        if style is not None:  # the default style changes no value (x 1.0, + 0.0)
             angle, period = style.apply(angle, period)
         return ReferenceGait(speed_mps=speed_mps, stride_period_s=period,
                              angle_coef=angle, moment_coef=moment)
