@@ -72,6 +72,8 @@ def test_delay_input_writes_rows_and_figure(tmp_path, untrained_models_dir):
     assert abs(first['hip']['lead_ms']) < 1.0 and abs(first['knee']['lead_ms']) < 1.0
     assert all(-1.0 <= r[j]['r_gt_zero_lag'] <= 1.0 for r in doc['rows'] for j in ('hip', 'knee'))
     assert figure.stat().st_size > 10_000
+    card = json.loads((untrained_models_dir / 'ecn_level' / 'model_card.json').read_text())
+    assert doc['weights_sha256'] == card['weights_sha256']
 
 
 def test_delay_input_reads_a_walk_timeseries(tmp_path, untrained_models_dir):
@@ -133,6 +135,58 @@ def test_card_metrics_stores_rows_and_keeps_the_weights(tmp_path, untrained_mode
     table = json.loads((evaluation / 'metrics.json').read_text())['table']
     assert [r['xcorr'] for r in rows] == [r['xcorr'] for r in table if r['model'] == 'ecn_level']
     assert (models / 'ecn_level' / 'weights.safetensors').read_bytes() == before
+
+
+def test_metrics_json_records_each_models_weights_digest(evaluation, untrained_models_dir):
+    card = json.loads((untrained_models_dir / 'ecn_level' / 'model_card.json').read_text())
+    models = json.loads((evaluation / 'metrics.json').read_text())['models']
+    assert models['ecn_level']['weights_sha256'] == card['weights_sha256']
+    assert len(card['weights_sha256']) == 64
+
+
+def _retrained_copy(untrained_models_dir: Path, models: Path) -> bytes:
+    """Copy ecn_level under ``models`` with other weights; return its card's bytes."""
+    from exo_controller.core.ecn_torch import make_network
+    from exo_controller.core.model_io import save_model
+    save_model(models / 'ecn_level', make_network(4), name='ecn_level', terrain='level',
+               training={'command': 'pytest'}, description='retrained test network')
+    return (models / 'ecn_level' / 'model_card.json').read_bytes()
+
+
+def test_card_metrics_refuses_results_of_other_weights(tmp_path, untrained_models_dir,
+                                                       evaluation, capsys):
+    models = tmp_path / 'models'
+    card_before = _retrained_copy(untrained_models_dir, models)
+    assert main(['card-metrics', '--eval', str(evaluation), '--models', str(models)]) == 2
+    err = capsys.readouterr().err
+    assert 'other weights' in err and 'weights_sha256' in err
+    assert (models / 'ecn_level' / 'model_card.json').read_bytes() == card_before
+
+
+def test_card_metrics_refuses_a_delay_study_of_other_weights(tmp_path, untrained_models_dir,
+                                                             evaluation, capsys):
+    models = tmp_path / 'models'
+    shutil.copytree(untrained_models_dir / 'ecn_level', models / 'ecn_level')
+    delay = tmp_path / 'delay_input.json'
+    delay.write_text(json.dumps({'model': 'models/ecn_level', 'weights_sha256': '0' * 64,
+                                 'bag': 'b', 'rows': []}))
+    assert main(['card-metrics', '--eval', str(evaluation), '--models', str(models),
+                 '--delay', str(delay)]) == 2
+    assert 'delay_input.json' in capsys.readouterr().err
+
+
+def test_card_metrics_refuses_a_document_without_digests(tmp_path, untrained_models_dir,
+                                                         evaluation, capsys):
+    models = tmp_path / 'models'
+    shutil.copytree(untrained_models_dir / 'ecn_level', models / 'ecn_level')
+    doc = json.loads((evaluation / 'metrics.json').read_text())
+    for summary in doc['models'].values():
+        summary.pop('weights_sha256')
+    old = tmp_path / 'old_eval'
+    old.mkdir()
+    (old / 'metrics.json').write_text(json.dumps(doc))
+    assert main(['card-metrics', '--eval', str(old), '--models', str(models)]) == 2
+    assert 'records no weights digest for ecn_level' in capsys.readouterr().err
 
 
 def test_card_metrics_without_metrics_exits_2(tmp_path, capsys):

@@ -146,7 +146,8 @@ def run_delay_input(args: argparse.Namespace) -> int:
               f"{row['hip']['lead_ms']:6.1f} ms, r(GT) {row['hip']['r_gt_zero_lag']:.3f}; knee "
               f"lead {row['knee']['lead_ms']:6.1f} ms, r(GT) {row['knee']['r_gt_zero_lag']:.3f}",
               flush=True)
-    doc = study.delay_document(args.model, source, trial, rows)
+    doc = study.delay_document(args.model, source, trial, rows,
+                               weights_sha256=model.card.get('weights_sha256'))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'delay_input.json').write_text(json.dumps(doc, indent=2) + '\n')
     study.draw_delay_figure(args.figure, trial, outs, rows)
@@ -198,6 +199,10 @@ def run_card_metrics(args: argparse.Namespace) -> int:
     from exo_controller.core.errors import ExoControllerError
     from exo_controller.core.model_io import load_model
     from exo_eval.core.card_metrics import card_metrics, rewrite_card_metrics
+    from exo_eval.core.errors import ExoEvalError
+    sources = (str(args.eval / 'metrics.json'),
+               str(args.transfer / 'metrics.json') if args.transfer else '',
+               str(args.delay) if args.delay else '')
     try:
         doc = json.loads((args.eval / 'metrics.json').read_text())
         delay = json.loads(args.delay.read_text()) if args.delay else None
@@ -210,10 +215,12 @@ def run_card_metrics(args: argparse.Namespace) -> int:
         if not folder.is_dir():
             continue
         try:
-            metrics = card_metrics(load_model(folder).card.get('metrics', {}), name, doc,
-                                   transfer, delay, command=args.command)
+            card = load_model(folder).card
+            metrics = card_metrics(card.get('metrics', {}), name, doc, transfer, delay,
+                                   command=args.command,
+                                   weights_sha256=card.get('weights_sha256'), sources=sources)
             rewrite_card_metrics(folder, metrics)
-        except ExoControllerError as exc:
+        except (ExoControllerError, ExoEvalError) as exc:
             return _error('card-metrics', exc)
         print(f'{name}: metrics.reference_gait ({len(metrics["reference_gait"]["rows"])} rows)'
               + (', metrics.transfer' if 'transfer' in metrics else '')

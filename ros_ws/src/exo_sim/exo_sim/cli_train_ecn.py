@@ -83,8 +83,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     """Train; exit 0 on success, 2 on bad settings or an unreadable policy."""
     from exo_sim.cli_options import resolve_workers
+    from exo_sim.core.ecn import method
     from exo_sim.core.ecn.grid import parse_seeds, parse_terrains
-    from exo_sim.core.sim.reference import STYLE_RANGES
     from exo_sim.core.ecn.training import train_ecn, TrainEcnConfig
     from exo_sim.core.errors import ExoSimError
     if args.human != 'planar':
@@ -128,7 +128,7 @@ def run(args) -> int:
                              hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                              target_lowpass_hz=args.target_lowpass_hz or None,
                              input_noise=args.input_noise,
-                             style_ranges=STYLE_RANGES if args.gait_styles else None,
+                             style_ranges=method.style_ranges(args.gait_styles),
                              command=command, workers=workers,
                              ray_address=args.ray_address, **size)
         if grid:

@@ -242,7 +242,8 @@ def baseline_summary(name: str) -> dict:
                        'stride duration)')
     else:
         raise ExoEvalError(f'unknown baseline {name!r}; known: {", ".join(BASELINE_NAMES)}')
-    return {'card_name': name, 'terrain': None, 'description': description,
+    return {'card_name': name, 'weights_sha256': None, 'terrain': None,
+            'description': description,
             'max_torque_nm': None, 'default_delay_s': None,
             'training_command': 'fitted at evaluation time on the bundled '
                                 'data/schwartz2008 curves'}

@@ -121,8 +121,12 @@ def delay_rows(trial: Trial, outs: dict[float, np.ndarray]) -> list[dict]:
     return rows
 
 
-def delay_document(model_path: str, source: str, trial: Trial, rows: list[dict]) -> dict:
-    """Return the delay_input.json document: rows, the right leg's GT power, the hip lead slope."""
+def delay_document(model_path: str, source: str, trial: Trial, rows: list[dict],
+                   weights_sha256: str | None = None) -> dict:
+    """Return the delay_input.json document: rows, the right leg's GT power, the hip lead slope.
+
+    :param weights_sha256: the model card's weights digest, recorded beside the model path.
+    """
     gt_power = trial.moment_nm_kg * trial.velocity_rad_s
     ok = np.isfinite(gt_power)
     gt_stats = {}
@@ -135,7 +139,8 @@ def delay_document(model_path: str, source: str, trial: Trial, rows: list[dict])
                                                / n_ok), 4)}
     slope = np.polyfit([r['delay_input_s'] * 1000 for r in rows],
                        [r['hip']['lead_ms'] for r in rows], 1)[0]
-    return {'model': str(model_path), 'bag': str(source), 'rows': rows,
+    return {'model': str(model_path), 'weights_sha256': weights_sha256, 'bag': str(source),
+            'rows': rows,
             'gt_power_right_leg': gt_stats, 'hip_lead_per_delay_ms_per_ms': round(float(slope), 3)}
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from exo_controller.core.errors import ModelError
 from exo_controller.core.features import DEFAULT_DELAY_S, SAMPLE_RATE_HZ
+from exo_controller.core.mlp_folder import SHA256_FIELD
 from exo_controller.core.model_io import LoadedModel, load_model, resolve_model_path
 from exo_controller.core.terrain_selector import SELECTOR_NAME, TerrainSelector
 
@@ -60,9 +61,14 @@ class EvaluationResult:
 
 
 def card_summary(model: LoadedModel) -> dict:
-    """Return the model-card fields the report shows."""
+    """Return the model-card fields the report shows, with the weights' sha256 digest.
+
+    The digest ties the results to the weights they came from (``exo-eval card-metrics``
+    refuses to store results in a card whose weights differ).
+    """
     card = model.card
-    return {'card_name': model.name, 'terrain': card.get('terrain'),
+    return {'card_name': model.name, 'weights_sha256': card.get(SHA256_FIELD),
+            'terrain': card.get('terrain'),
             'description': card.get('description', ''),
             'max_torque_nm': model.max_torque_nm,
             'default_delay_s': card.get('default_delay_s'),
@@ -267,7 +273,8 @@ def load_auto_selector(library: ModelLibrary) -> TerrainSelector:
 def selector_summary(selector: TerrainSelector, switch_blend_s: float) -> dict:
     """Return the selector-card fields the report shows (``models['auto']``)."""
     card = selector.card
-    return {'card_name': card.get('name', SELECTOR_NAME), 'terrain': 'auto',
+    return {'card_name': card.get('name', SELECTOR_NAME),
+            'weights_sha256': card.get(SHA256_FIELD), 'terrain': 'auto',
             'description': card.get('description', ''), 'model_names': list(
                 selector.model_names), 'hysteresis_strides': selector.config.hysteresis_strides,
             'vote_probability': selector.config.vote_probability,

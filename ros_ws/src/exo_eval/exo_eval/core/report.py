@@ -37,6 +37,11 @@ def _fmt(value: float | None, digits: int) -> str:
     return MISSING if value is None else f'{value:.{digits}f}'
 
 
+def _digest(sha256: str | None) -> str:
+    """First 12 hex digits of a weights digest (enough to tell two models apart)."""
+    return MISSING if not sha256 else f'`{sha256[:12]}`'
+
+
 def _md_table(header: list[str], rows: list[list[str]]) -> str:
     lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
     lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
@@ -252,10 +257,11 @@ def report_markdown(document: dict, figures: list[FigureInfo]) -> str:
     models = document.get('models', {})
     if models:
         rows = [[f'`{name}`', str(card.get('card_name')), str(card.get('terrain')),
-                 f"{card.get('max_torque_nm')}", str(card.get('description') or MISSING)]
+                 f"{card.get('max_torque_nm')}", _digest(card.get('weights_sha256')),
+                 str(card.get('description') or MISSING)]
                 for name, card in models.items()]
         lines.append(_md_table(['folder', 'card name', 'terrain', 'max torque N*m',
-                                'description'], rows))
+                                'weights sha256', 'description'], rows))
     else:
         lines.append('No model information recorded.\n')
     lines.append('## Units, signs and method\n')

@@ -33,9 +33,14 @@ TARGET_LOWPASS_HZ = 6.0
 GAIT_STYLES = True
 
 
+def style_ranges(gait_styles: bool) -> GaitStyleRanges | None:
+    """Return the gait style ranges of a run with gait styles on or off (None when off)."""
+    return STYLE_RANGES if gait_styles else None
+
+
 def default_style_ranges() -> GaitStyleRanges | None:
-    """Return the gait style ranges of a default training run (STYLE_RANGES, None when off)."""
-    return STYLE_RANGES if GAIT_STYLES else None
+    """Return the gait style ranges of a default training run (:data:`GAIT_STYLES`)."""
+    return style_ranges(GAIT_STYLES)
 
 
 #: Seeds distilled into the shipped network, per terrain (``exo-sim train-ecn-all``; other
