@@ -85,7 +85,51 @@ def test_slew_limit_bounds_change_per_step():
     angle, velocity = gait(6)
     cmds = [ctrl.step(JointSample(k * 10 * MS, angle[k], velocity[k])) for k in range(6)]
     torques = np.array([c.torque_nm[0] for c in cmds[3:]])
-    np.testing.assert_allclose(torques, [50.0, 49.0, 50.0])
+    # the first torque ramps up from the zero of the warm-up 10 ms before: 100 N*m/s x 10 ms
+    np.testing.assert_allclose(torques, [1.0, 0.0, 1.0])
+
+
+def unlimited_torque_after_restart(policy, angle, velocity) -> np.ndarray:
+    """The first torque after the restart of the stream below, without a slew limit."""
+    ctrl = EcnController(policy)
+    for k in range(25):
+        a = angle[k].copy()
+        if k == 20:
+            a[0] = np.nan
+        cmd = ctrl.step(JointSample(k * 10 * MS, a, velocity[k]))
+    return cmd.torque_nm
+
+
+def test_slew_limit_ramps_up_after_every_zero(policy):
+    rate = 200.0
+    angle, velocity = gait(40)
+    ctrl = EcnController(policy, ControllerConfig(slew_rate_nm_s=rate))
+    cmds = []
+    for k in range(40):
+        a = angle[k].copy()
+        if k == 20:
+            a[0] = np.nan  # a bad sample: zero, then a new warm-up
+        cmds.append(ctrl.step(JointSample(k * 10 * MS, a, velocity[k])))
+    torques = np.array([c.torque_nm for c in cmds])
+    assert not torques[20:24].any()  # bad input, then warming up
+    # a zero is immediate (a safety stop); every rise is slew-limited, the first after the
+    # start and after the restart too
+    for part in (torques[:20], torques[20:]):
+        assert np.abs(np.diff(part, axis=0)).max() <= rate * 0.01 + 1e-9
+    assert np.abs(torques[24]).max() > 0.0
+    # without the limit the first torque after the restart jumps
+    assert np.abs(unlimited_torque_after_restart(policy, angle, velocity)).max() > rate * 0.01
+
+
+def test_slew_limit_ramps_up_after_the_delay_line_fills(policy):
+    rate = 200.0
+    angle, velocity = gait(30)
+    ctrl = EcnController(policy, ControllerConfig(slew_rate_nm_s=rate, output_delay_s=0.03))
+    cmds = [ctrl.step(JointSample(k * 10 * MS, angle[k], velocity[k])) for k in range(30)]
+    assert [c.status for c in cmds[3:6]] == [Status.DELAYING] * 3
+    torques = np.array([c.torque_nm for c in cmds])
+    assert np.abs(np.diff(torques, axis=0)).max() <= rate * 0.01 + 1e-9
+    assert np.abs(torques[6]).max() > 0.0
 
 
 def test_output_delay_shifts_commands(policy):

@@ -192,6 +192,9 @@ class EcnController:
         self._delay = DelayLine(self.config.output_delay_s)
         self._last_output: list[float] = [0.0] * N_JOINTS
         self._last_output_stamp_ns: int | None = None
+        # stamp of the newest zero command (warming up, bad input, stale, delay line filling):
+        # with a slew limit the first torque after it ramps up from zero
+        self._zero_stamp_ns: int | None = None
         self._fresh_received_ns: int | None = None
         self._computed_grid_ns: int | None = None
         self._bad_input = False
@@ -425,13 +428,19 @@ class EcnController:
             if delay.delay_ns and last_stamp_ns is None:
                 # the line is filling: the output is already zero, and the period computed,
                 # a crossfade and the chooser's stride go on as without a delay
+                self._zero_stamp_ns = int(input_stamp_ns)
                 return TorqueCommand(int(input_stamp_ns), np.zeros(N_JOINTS), _DELAYING)
             return _new_command(TorqueCommand, (last_stamp_ns or input_stamp_ns,
                                                 np.array(self._last_output), _OK))
         stamp_ns, torque = due
         stamp_ns += delay.delay_ns
-        if self.config.slew_rate_nm_s and self._last_output_stamp_ns is not None:
-            dt_s = (stamp_ns - self._last_output_stamp_ns) * 1e-9
+        # the previous command: a torque, or else a zero (``_last_output`` is zeros after one)
+        previous_ns = self._last_output_stamp_ns
+        if previous_ns is None:
+            previous_ns = self._zero_stamp_ns
+        if self.config.slew_rate_nm_s and previous_ns is not None:
+            # a clock step back (dt <= 0) keeps the previous command, a zero after a zero
+            dt_s = (stamp_ns - previous_ns) * 1e-9
             # both ends are within the clamp, so the slew-limited torque is too
             torque = slew_limit(np.array(self._last_output), torque, dt_s,
                                 self.config.slew_rate_nm_s)
@@ -448,5 +457,6 @@ class EcnController:
             self._chooser.interrupt()  # the history broke: the stride in progress is lost
         self._last_output = [0.0] * N_JOINTS
         self._last_output_stamp_ns = None
+        self._zero_stamp_ns = int(stamp_ns)
         self._computed_grid_ns = None
         return TorqueCommand(int(stamp_ns), np.zeros(N_JOINTS), status)
