@@ -191,6 +191,24 @@ def test_joint_mapper_reorders_and_reports_missing():
         JointMapper(('a', 'a', 'b', 'c'))
 
 
+def test_joint_mapper_select_pair_equals_two_selects():
+    import array
+    mapper = JointMapper(('L_hip', 'R_hip', 'L_knee', 'R_knee'))
+    names = ['R_knee', 'ankle', 'L_hip', 'L_knee', 'R_hip']
+    positions = array.array('d', [4.0, 9.0, 1.0, 3.0, 2.0])  # what rclpy gives
+    velocities = array.array('d', [40.0, 90.0, 10.0, 30.0, 20.0])
+    angle, velocity = mapper.select_pair(names, positions, velocities)
+    np.testing.assert_array_equal(angle, mapper.select(names, positions))
+    np.testing.assert_array_equal(velocity, mapper.select(names, velocities))
+    assert angle.dtype == np.float64 and angle.flags.owndata  # not a view of the message
+    assert mapper.select_pair(names, positions, array.array('d')) is None  # no velocities
+    assert mapper.select_pair(names, positions[:4], velocities) is None  # too few positions
+    assert mapper.select_pair(['L_hip', 'R_hip'], [1.0, 2.0], [1.0, 2.0]) is None
+    longer = array.array('d', [5.0])
+    assert mapper.select_pair(names + ['L_hip'], positions + longer,
+                              velocities + longer) is None  # a repeated name
+
+
 def test_localhost_discovery_default_respects_user_choice():
     from exo_controller.core.discovery import apply_localhost_discovery_default
     env = {}

@@ -83,6 +83,20 @@ class JointMapper:
             return None
         return np.asarray(values, dtype=np.float64)[idx]
 
+    def select_pair(self, message_names, positions, velocities
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Pick (4,) positions and (4,) velocities in JOINT_NAMES order with one name lookup.
+
+        Equal to ``(select(names, positions), select(names, velocities))``, or None where
+        either would be None.
+        """
+        idx = self.indices(message_names)
+        n = len(message_names)
+        if idx is None or len(positions) < n or len(velocities) < n:
+            return None
+        return (np.asarray(positions, dtype=np.float64)[idx],
+                np.asarray(velocities, dtype=np.float64)[idx])
+
     def problem(self, message_names, topic: str,
                 **value_counts: int) -> tuple[tuple, str] | None:
         """Why a message cannot be mapped, as (key, sentence); None when it can.

@@ -232,15 +232,14 @@ class EcnNode(Node):
 
     def _on_joint_state(self, msg: JointState) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        angle = self.mapper.select(msg.name, msg.position)
-        velocity = self.mapper.select(msg.name, msg.velocity)
-        if angle is None or velocity is None:
+        selected = self.mapper.select_pair(msg.name, msg.position, msg.velocity)
+        if selected is None:
             self._warn_unmappable(msg)
             self.controller.history.reset()
             if self.config.trigger == 'message':
                 self._publish(TorqueCommand(stamp_ns, np.zeros(N_JOINTS), Status.BAD_INPUT))
             return
-        sample = JointSample(stamp_ns, angle, velocity)
+        sample = JointSample(stamp_ns, *selected)
         if self.config.trigger == 'message':
             command = self.controller.step(sample, self._now_ns())
             self._restart_watchdog_if_fresh()

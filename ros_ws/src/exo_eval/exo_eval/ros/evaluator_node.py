@@ -86,10 +86,9 @@ class EvaluatorNode(Node):
             self._discovery_timer.cancel()
 
     def _on_joint_state(self, msg: JointState) -> None:
-        angle = self.mapper.select(msg.name, msg.position)
-        velocity = self.mapper.select(msg.name, msg.velocity)
-        if angle is not None and velocity is not None:
-            self.aligner.add_joint_state(stamp_to_ns(msg.header.stamp), angle, velocity)
+        selected = self.mapper.select_pair(msg.name, msg.position, msg.velocity)
+        if selected is not None:
+            self.aligner.add_joint_state(stamp_to_ns(msg.header.stamp), *selected)
             self._last_gt = self._last_message = time.monotonic()
 
     def _on_moment(self, msg: JointState) -> None:
