@@ -2,7 +2,8 @@
 
 Subcommands: ``convert gt24``, ``convert opensim``, ``convert ensemble``
 (:mod:`exo_eval.cli_convert`), ``evaluate`` (:mod:`exo_eval.cli_evaluate`), ``transfer``
-(:mod:`exo_eval.cli_transfer`), ``gait-check`` (:mod:`exo_eval.cli_gait_check`) and
+(:mod:`exo_eval.cli_transfer`), ``transfer-spread`` (:mod:`exo_eval.cli_transfer_spread`),
+``gait-check`` (:mod:`exo_eval.cli_gait_check`) and
 ``tune-delay`` (:mod:`exo_eval.cli_tune_delay`), ``ros-replay`` (:mod:`exo_eval.cli_ros_replay`);
 the study steps ``bag-classes``, ``delay-input``, ``doc-tables``, ``card-metrics``
 (:mod:`exo_eval.cli_ecn_reports`) and ``sample-bags`` (:mod:`exo_eval.cli_sample_bags`);
@@ -25,13 +26,14 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the full ``exo-eval`` argument parser."""
     from exo_eval import (cli_convert, cli_ecn_reports, cli_evaluate, cli_gait_check,
                           cli_ros_replay, cli_sample_bags, cli_terrain_check, cli_transfer,
-                          cli_tune_delay)
+                          cli_transfer_spread, cli_tune_delay)
 
     parser = argparse.ArgumentParser(prog='exo-eval', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     cli_convert.add_parser(sub)
     cli_evaluate.add_parser(sub)
     cli_transfer.add_parser(sub)
+    cli_transfer_spread.add_parser(sub)
     cli_gait_check.add_parser(sub)
     cli_tune_delay.add_parser(sub)
     cli_ros_replay.add_parser(sub)
