@@ -57,6 +57,10 @@ def _add_train(sub) -> None:
                    help='human model: planar (torque-driven; default) or myoleg (80 muscles: '
                         'a residual policy on its reference-tracking controller, random exo '
                         'assistance; hcn/myoleg_env.py)')
+    p.add_argument('--foot', choices=('capsule', 'toes'), default='capsule',
+                   help="the planar human's foot: capsule (one rigid sole; default) or toes "
+                        '(a passive toe joint; sim/model_builder.py); recorded in the card, '
+                        'walks with the policy use it')
     p.add_argument('--smoke', action='store_true',
                    help='tiny run for CI: 512 steps, small rollouts')
     add_scale_out_options(p, 'processes (or Ray actors) stepping the environments, at most '
@@ -94,7 +98,7 @@ def _run_train(args) -> int:
                                   if args.late_slopes else None),
               'corner_envs': args.corner_envs, 'ray_address': args.ray_address,
               'rollout': args.rollout, 'gait_styles': args.gait_styles,
-              'human': args.human}
+              'human': args.human, 'foot': args.foot}
     if args.human == 'myoleg':
         # the residual starts near the controller alone: action noise std 0.22 (x 0.5 N*m/kg)
         common['log_std_init'] = MYOLEG_LOG_STD_INIT

@@ -49,7 +49,7 @@ def export_checkpoint(run: Path, steps: int,
         'steps': steps, 'seed': state.get('seed'), 'stage': stage_for(steps / curriculum)[0],
         'curriculum_steps': curriculum, 'assist_scale_at_export': 0.0,
         'checkpoint': f'{run}/checkpoints/ppo_{steps}.zip'}},
-        speed_input_range_mps=speed_input_range_mps)
+        speed_input_range_mps=speed_input_range_mps, foot=state.get('foot', 'capsule'))
     return folder
 
 

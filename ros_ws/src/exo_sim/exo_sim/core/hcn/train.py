@@ -48,7 +48,9 @@ import time
 import numpy as np
 
 from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, TaskRanges
+from exo_sim.core.sim.model_builder import FOOT_MODELS
 from exo_sim.core.sim.reference import STYLE_RANGES
+from exo_sim.core.sim.simulator import SimConfig
 from exo_sim.core.hcn.reward import REWARD_VERSION
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.workers import check_ray_address, check_rollout_mode, check_workers
@@ -118,9 +120,16 @@ class TrainConfig:
     #: the human model: 'planar' (ExoWalkEnv) or 'myoleg' (hcn.myoleg_env.MyoLegWalkEnv: a
     #: residual on its reference-tracking controller, random exo assistance; its own reward)
     human: str = 'planar'
+    #: the planar human's foot model (sim.model_builder.FOOT_MODELS), recorded in the card:
+    #: walks with the exported policy use the same foot
+    foot: str = 'capsule'
 
     def __post_init__(self) -> None:
         check_workers(self.workers)
+        if self.foot not in FOOT_MODELS:
+            raise ConfigError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
+        if self.foot != 'capsule' and self.human != 'planar':
+            raise ConfigError('foot is a setting of the planar human only')
         check_ray_address(self.ray_address)
         check_rollout_mode(self.rollout)
         if self.human not in HUMANS:
@@ -154,7 +163,8 @@ def make_env(cfg: TrainConfig):
                              assist_scale=cfg.assist_start)
     return ExoWalkEnv(STAGES[0][1], max_episode_steps=cfg.max_episode_steps,
                       assist_scale=cfg.assist_start, reward_version=cfg.reward_version,
-                      speed_regulator=cfg.regulator_config())
+                      speed_regulator=cfg.regulator_config(),
+                      sim_config=SimConfig(foot=cfg.foot))
 
 
 def stage_for(p: float) -> tuple[int, TaskRanges]:
@@ -197,12 +207,14 @@ def assist_for(p: float, cfg: TrainConfig) -> float:
 
 def export_policy(model, vecnorm, folder: Path, extra: dict, *,
                   speed_input_range_mps: tuple[float, float] | None = None,
-                  human: str = 'planar') -> Path:
+                  human: str = 'planar', foot: str = 'capsule') -> Path:
     """Write the SB3 actor mean + VecNormalize obs stats as a safetensors policy.
 
     :param speed_input_range_mps: (lo, hi) m/s of a policy trained with the speed loop in the
         environment; recorded in the card, where walks take their regulator's bounds from
         (:func:`exo_sim.core.walk.runner.speed_input_range_mps`).
+    :param foot: the foot model it was trained with; a card without ``foot_model`` means
+        ``'capsule'`` (:func:`exo_sim.core.walk.runner.policy_foot`).
     """
     pol = model.policy
     layers = [m for m in pol.mlp_extractor.policy_net if hasattr(m, 'weight')]
@@ -213,6 +225,8 @@ def export_policy(model, vecnorm, folder: Path, extra: dict, *,
                         obs_var=vecnorm.obs_rms.var, clip_obs=float(vecnorm.clip_obs))
     if speed_input_range_mps is not None:
         extra = {**extra, 'speed_input_range_mps': [float(v) for v in speed_input_range_mps]}
+    if foot != 'capsule':
+        extra = {**extra, 'foot_model': foot}
     if human == 'myoleg':
         from exo_sim.core.hcn import myoleg_env
         return save_policy(folder, policy, extra, observation_names=myoleg_env.OBS_NAMES,
@@ -358,7 +372,7 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
                                     for k, v in cfg.__dict__.items()}}},
                       speed_input_range_mps=(cfg.speed_input_range_mps
                                              if cfg.speed_regulation else None),
-                      human=cfg.human)
+                      human=cfg.human, foot=cfg.foot)
         state_path.write_text(json.dumps({'total_steps': cfg.total_steps, 'seed': cfg.seed,
                                           'curriculum_steps': curriculum_steps,
                                           'last_checkpoint': str(zip_path),
@@ -366,7 +380,8 @@ def train(cfg: TrainConfig, *, progress: bool = True) -> dict:
                                           'steps': int(steps),
                                           'speed_regulation': cfg.speed_regulation,
                                           'speed_input_range_mps': list(
-                                              cfg.speed_input_range_mps)}, indent=2))
+                                              cfg.speed_input_range_mps),
+                                          'foot': cfg.foot}, indent=2))
         return zip_path
 
     class Callback(BaseCallback):

@@ -44,13 +44,14 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
                total_steps: int = 10_000_000, human: str = 'myoleg',
                reward_version: int | None = None, speed_regulation: bool = False,
                corner_envs: int = 0, log_std_init: float = -1.5,
-               gait_styles: bool = False) -> dict:
+               gait_styles: bool = False, foot: str = 'capsule') -> dict:
     """Write a resumable run folder whose actor is ``policy_dir``'s (see the module docstring).
 
     :param human: 'myoleg' or 'planar' (the policy's human model).
     :param curriculum_steps: None = the card's ``training.curriculum_steps``, else 150,000.
-    :param reward_version, speed_regulation, corner_envs, gait_styles: planar training
-        settings, as the resumed ``train-hcn`` gets them (None = the default reward version).
+    :param reward_version, speed_regulation, corner_envs, gait_styles, foot: planar training
+        settings, as the resumed ``train-hcn`` gets them (None = the default reward version);
+        ``foot`` may differ from the policy's (a fine-tune onto another foot model).
     :param log_std_init: log standard deviation of the new actor's exploration noise (the
         export holds only the mean), in action units; a fine-tune of a converged policy
         wants it small, or the noise makes it fall while it learns.
@@ -80,7 +81,7 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
     cfg = T.TrainConfig(out_dir=str(run), total_steps=total_steps, n_envs=n_envs,
                         workers=workers, n_steps=n_steps, batch_size=min(512, n_steps * n_envs),
                         log_std_init=log_std_init, human=human, speed_regulation=speed_regulation,
-                        corner_envs=corner_envs, gait_styles=gait_styles, **extra)
+                        corner_envs=corner_envs, gait_styles=gait_styles, foot=foot, **extra)
     venv = VecNormalize(make_vec_env([_env_builder(cfg, i) for i in range(n_envs)],
                                      workers=workers),
                         norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
@@ -127,6 +128,7 @@ def warm_start(policy_dir: str | Path, run_dir: str | Path, *, warmup_steps: int
                  'last_vecnorm': str(vn_path), 'steps': steps,
                  'speed_regulation': speed_regulation,
                  'speed_input_range_mps': list(cfg.speed_input_range_mps),
+                 'foot': foot,
                  'warm_start': {'policy': str(policy_dir), 'policy_steps': steps0,
                                 'critic_warmup_steps': steps - steps0}}
         (run / 'train_state.json').write_text(json.dumps(state, indent=2))
@@ -168,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--speed-regulation', action='store_true')
     p.add_argument('--corner-envs', type=int, default=0)
     p.add_argument('--gait-styles', action='store_true')
+    p.add_argument('--foot', choices=('capsule', 'toes'), default='capsule',
+                   help='planar human foot model of the run (default capsule)')
     p.add_argument('--log-std-init', type=float, default=-1.5,
                    help='log std of the exploration noise, action units (default -1.5)')
     a = p.parse_args(argv)
@@ -175,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
                        workers=a.workers, curriculum_steps=a.curriculum_steps, human=a.human,
                        reward_version=a.reward_version, speed_regulation=a.speed_regulation,
                        corner_envs=a.corner_envs, log_std_init=a.log_std_init,
-                       gait_styles=a.gait_styles)
+                       gait_styles=a.gait_styles, foot=a.foot)
     print(f"warm start written: {state['last_checkpoint']} at {state['steps']} steps")
     return 0
 

@@ -24,7 +24,14 @@ kp * (ctrl - q) - kd * qdot, N*m, bounded by ``forcerange`` = the human torque l
 +/-50 N*m. See :mod:`exo_sim.core.sim.simulator` for how targets and exo torque are combined so
 that the total joint torque equals the PD torque.
 
-Contacts: only the two foot capsules (heel-to-toe at the sole) collide, with the ground only.
+Contacts: only the feet collide, with the ground only. Two foot models (``ModelOptions.foot``):
+``'capsule'`` (the default), one rigid capsule from heel to toe at the sole; ``'toes'``, the same
+sole split at the metatarsophalangeal joint (:data:`MTP_FRACTION` of the foot length from the
+heel) into a rear-foot capsule and a toe segment on a passive hinge ``mtp_l/r`` (spring
+:data:`MTP_STIFFNESS_PER_KG`, damping :data:`MTP_DAMPING_PER_KG`, range :data:`MTP_RANGE_DEG`,
+toes up positive): the forefoot stays on the ground while the heel rises, as a human foot rolls
+over its toes in terminal stance, where the rigid capsule pivots on its tip. The toe segment
+takes :data:`TOE_MASS_FRACTION` of the foot's mass; the mtp joint has no actuator.
 """
 
 from __future__ import annotations
@@ -43,6 +50,17 @@ LEG_JOINTS = ('hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_
 #: Joints with an exoskeleton motor, in exo_controller's JOINT_NAMES order.
 EXO_JOINTS = ('hip_flexion_l', 'hip_flexion_r', 'knee_flexion_l', 'knee_flexion_r')
 JOINT_RANGE_DEG = {'hip': (-40.0, 120.0), 'knee': (-5.0, 140.0), 'ankle': (-50.0, 35.0)}
+#: The foot models (see the module docstring).
+FOOT_MODELS = ('capsule', 'toes')
+#: Toe-joint (MTP) position along the sole, fraction of the foot length from the heel.
+MTP_FRACTION = 0.72
+#: Passive MTP spring per kg body mass, N*m/rad/kg, and damping, N*m*s/rad/kg.
+MTP_STIFFNESS_PER_KG = 0.5
+MTP_DAMPING_PER_KG = 0.02
+#: MTP range, deg (toes up positive).
+MTP_RANGE_DEG = (-20.0, 70.0)
+#: Share of the foot's mass in the toe segment.
+TOE_MASS_FRACTION = 0.1
 #: Exoskeleton motor limit, N*m (paper).
 EXO_MAX_TORQUE_NM = 50.0
 #: PD gains per kg body mass: kp in N*m/rad/kg, kd in N*m*s/rad/kg.
@@ -62,11 +80,17 @@ class ModelOptions:
     :param physics_dt_s: MuJoCo timestep, s (control timestep is a multiple, see simulator).
     :param slope_deg: ground slope, deg, incline positive.
     :param friction: sliding friction of foot-ground contact.
+    :param foot: foot model, one of :data:`FOOT_MODELS`.
     """
 
     physics_dt_s: float = 0.002
     slope_deg: float = 0.0
     friction: float = 1.0
+    foot: str = 'capsule'
+
+    def __post_init__(self) -> None:
+        if self.foot not in FOOT_MODELS:
+            raise ValueError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
 
 
 def joint_kind(joint: str) -> str:
@@ -86,13 +110,45 @@ def _inertial(mass: float, pos: tuple[float, float, float], iyy: float) -> str:
             f'diaginertia="{iyy:.6f} {iyy:.6f} {iyy:.6f}"/>')
 
 
-def _leg_xml(a: Anthropometry, side: str) -> str:
-    y = HIP_HALF_WIDTH_M if side == 'l' else -HIP_HALF_WIDTH_M
-    th, sh, ft = a.thigh, a.shank, a.foot
+def _sole_xml(a: Anthropometry, side: str, foot: str) -> str:
+    """Return the sole geoms and the heel / toe sites of one foot body (module docstring)."""
+    ft = a.foot
     heel_x = -0.25 * ft.length_m
     toe_x = heel_x + ft.length_m
     sole_z = -a.ankle_height_m + FOOT_RADIUS_M
+    site_z = sole_z - FOOT_RADIUS_M
+    geom = ('<geom name="{name}" type="capsule" size="' + f'{FOOT_RADIUS_M}' + '"\n'
+            '                fromto="{x0:.4f} 0 {z:.4f} {x1:.4f} 0 {z:.4f}"\n'
+            '                contype="2" conaffinity="1" condim="3" rgba="0.3 0.3 0.8 1"/>')
+    heel_site = f'<site name="heel_{side}" pos="{heel_x:.4f} 0 {site_z:.4f}"/>'
+    if foot == 'capsule':
+        return (geom.format(name=f'foot_{side}', x0=heel_x, x1=toe_x, z=sole_z)
+                + f'\n          {heel_site}'
+                + f'\n          <site name="toe_{side}" pos="{toe_x:.4f} 0 {site_z:.4f}"/>')
+    mtp_x = heel_x + MTP_FRACTION * ft.length_m
+    toe_len = toe_x - mtp_x
+    toe_mass = TOE_MASS_FRACTION * ft.mass_kg  # a thin rod about its centre
+    lo, hi = MTP_RANGE_DEG
+    return (geom.format(name=f'foot_{side}', x0=heel_x, x1=mtp_x, z=sole_z)
+            + f'\n          {heel_site}'
+            + f'''
+          <body name="toes_{side}" pos="{mtp_x:.4f} 0 {sole_z:.4f}">
+            {_inertial(toe_mass, (0.5 * toe_len, 0, 0), toe_mass * toe_len ** 2 / 12.0)}
+            <joint name="mtp_{side}" type="hinge" axis="0 -1 0" range="{lo} {hi}"
+                   stiffness="{MTP_STIFFNESS_PER_KG * a.mass_kg:.4f}"
+                   damping="{MTP_DAMPING_PER_KG * a.mass_kg:.4f}"/>
+            {geom.format(name=f'toes_{side}', x0=0.0, x1=toe_len, z=0.0)}
+            <site name="toe_{side}" pos="{toe_len:.4f} 0 {-FOOT_RADIUS_M:.4f}"/>
+          </body>''')
+
+
+def _leg_xml(a: Anthropometry, side: str, foot: str = 'capsule') -> str:
+    y = HIP_HALF_WIDTH_M if side == 'l' else -HIP_HALF_WIDTH_M
+    th, sh, ft = a.thigh, a.shank, a.foot
+    heel_x = -0.25 * ft.length_m
     com_x = heel_x + ft.com_from_proximal_m
+    foot_mass = ft.mass_kg * (1.0 if foot == 'capsule' else 1.0 - TOE_MASS_FRACTION)
+    foot_inertia = ft.inertia_kgm2 * (1.0 if foot == 'capsule' else 1.0 - TOE_MASS_FRACTION)
     r = JOINT_RANGE_DEG
     return f'''
     <body name="thigh_{side}" pos="0 {y:.4f} 0">
@@ -108,14 +164,10 @@ def _leg_xml(a: Anthropometry, side: str) -> str:
         <geom name="shank_{side}" type="capsule" fromto="0 0 0 0 0 {-sh.length_m:.4f}"
               size="0.04" contype="0" conaffinity="0" rgba="0.8 0.6 0.5 1"/>
         <body name="foot_{side}" pos="0 0 {-sh.length_m:.5f}">
-          {_inertial(ft.mass_kg, (com_x, 0, -0.5 * a.ankle_height_m), ft.inertia_kgm2)}
+          {_inertial(foot_mass, (com_x, 0, -0.5 * a.ankle_height_m), foot_inertia)}
           <joint name="ankle_dorsi_{side}" type="hinge" axis="0 -1 0"
                  range="{r['ankle'][0]} {r['ankle'][1]}"/>
-          <geom name="foot_{side}" type="capsule" size="{FOOT_RADIUS_M}"
-                fromto="{heel_x:.4f} 0 {sole_z:.4f} {toe_x:.4f} 0 {sole_z:.4f}"
-                contype="2" conaffinity="1" condim="3" rgba="0.3 0.3 0.8 1"/>
-          <site name="heel_{side}" pos="{heel_x:.4f} 0 {sole_z - FOOT_RADIUS_M:.4f}"/>
-          <site name="toe_{side}" pos="{toe_x:.4f} 0 {sole_z - FOOT_RADIUS_M:.4f}"/>
+          {_sole_xml(a, side, foot)}
         </body>
       </body>
     </body>'''
@@ -161,8 +213,8 @@ def build_mjcf(a: Anthropometry, options: ModelOptions = ModelOptions()) -> str:
       <geom name="trunk" type="capsule" fromto="0 0 0 0 0 {hat.length_m:.4f}" size="0.12"
             contype="0" conaffinity="0" rgba="0.5 0.6 0.8 1"/>
       <site name="pelvis_site" pos="0 0 0"/>
-      {_leg_xml(a, 'l')}
-      {_leg_xml(a, 'r')}
+      {_leg_xml(a, 'l', options.foot)}
+      {_leg_xml(a, 'r', options.foot)}
     </body>
   </worldbody>
   <actuator>

@@ -28,7 +28,7 @@ from exo_sim.core.sim.anthropometry import Anthropometry, make_anthropometry, ME
 from exo_sim.core.sim.delay import DelayLine, effective_delay_s
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.sim.model_builder import build_model, EXO_JOINTS, EXO_MAX_TORQUE_NM, \
-    joint_kind, KD_PER_KG, KP_PER_KG, LEG_JOINTS, ModelOptions, set_slope
+    FOOT_MODELS, joint_kind, KD_PER_KG, KP_PER_KG, LEG_JOINTS, ModelOptions, set_slope
 
 MAX_SLOPE_DEG = 15.0
 
@@ -42,6 +42,8 @@ class SimConfig:
     :param physics_dt_s: MuJoCo step, s. :param control_dt_s: control step, s (multiple of it).
     :param actuation_delay_s: exo command to exo torque delay, s (rounded up to physics steps).
     :param strict_body: restrict the body to the paper's size range.
+    :param foot: foot model, one of ``model_builder.FOOT_MODELS`` (``'capsule'``: one rigid sole;
+        ``'toes'``: a passive toe joint, :mod:`exo_sim.core.sim.model_builder`).
     """
 
     height_m: float = MEDIAN_HEIGHT_M
@@ -51,8 +53,11 @@ class SimConfig:
     control_dt_s: float = 0.01
     actuation_delay_s: float = 0.025
     strict_body: bool = True
+    foot: str = 'capsule'
 
     def __post_init__(self) -> None:
+        if self.foot not in FOOT_MODELS:
+            raise ConfigError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
         if abs(self.slope_deg) > MAX_SLOPE_DEG:
             raise ConfigError(f'slope_deg must be within +/-{MAX_SLOPE_DEG}, got '
                               f'{self.slope_deg}')
@@ -105,7 +110,11 @@ class HumanSim:
         self._exo_in_leg = np.array([LEG_JOINTS.index(j) for j in EXO_JOINTS])
         self._kp = np.array([KP_PER_KG[joint_kind(j)] * self.body.mass_kg for j in LEG_JOINTS])
         self._kd = np.array([KD_PER_KG[joint_kind(j)] * self.body.mass_kg for j in LEG_JOINTS])
-        self._foot_geoms = np.array([m.geom('foot_l').id, m.geom('foot_r').id])
+        # the sole geoms of each side (the rear foot, and the toes of the 'toes' foot)
+        self._foot_geoms = tuple(
+            frozenset(m.geom(name).id for name in (f'foot_{side}', f'toes_{side}')
+                      if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name) >= 0)
+            for side in ('l', 'r'))
         self._ground = m.geom('ground').id
         self._pelvis = m.body('pelvis').id
         self._site_ids = {s: m.site(s).id for s in ('heel_l', 'toe_l', 'heel_r', 'toe_r')}
@@ -117,7 +126,8 @@ class HumanSim:
     def _build_model(self) -> mujoco.MjModel:
         """Compile this simulator's MJCF (torque-driven; subclasses may build a variant)."""
         return build_model(self.body, ModelOptions(physics_dt_s=self.config.physics_dt_s,
-                                                   slope_deg=self.config.slope_deg))
+                                                   slope_deg=self.config.slope_deg,
+                                                   foot=self.config.foot))
 
     def _bio_actuator_ids(self) -> np.ndarray:
         """Actuator ids of the biological PD actuators, LEG_JOINTS order."""
@@ -232,7 +242,7 @@ class HumanSim:
         for i in range(d.ncon):
             con = d.contact[i]
             for side in (0, 1):
-                if self._foot_geoms[side] in (con.geom1, con.geom2):
+                if con.geom1 in self._foot_geoms[side] or con.geom2 in self._foot_geoms[side]:
                     mujoco.mj_contactForce(self.model, d, i, self._force6)
                     out[side] += self._force6[0]
         return out

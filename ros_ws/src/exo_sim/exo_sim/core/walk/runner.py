@@ -106,6 +106,15 @@ def speed_input_range_mps(policy: WalkPolicy | None) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+def policy_foot(policy: WalkPolicy | None) -> str:
+    """Return the foot model the policy was trained with: its card's ``foot_model``.
+
+    A card without it (every policy trained before the toes existed) means ``'capsule'``.
+    """
+    card = getattr(policy, 'card', None) or {}
+    return str(card.get('foot_model', 'capsule'))
+
+
 def default_policy_dir(name: str = DEFAULT_POLICY_NAME) -> Path | None:
     """models/<name> of the repository, if present (EXO_REPO_ROOT or above this file).
 
@@ -145,7 +154,8 @@ class SimRunner:
         self.policy = policy
         sim_cfg = replace(SimConfig(), physics_dt_s=config.physics_dt_s,
                           control_dt_s=config.control_dt_s,
-                          actuation_delay_s=config.actuation_delay_s)
+                          actuation_delay_s=config.actuation_delay_s,
+                          foot=policy_foot(policy))
         ranges = TaskRanges(speed_mps=(config.speed_mps, config.speed_mps))
         lo, hi = speed_input_range_mps(policy)
         regulator = (SpeedRegulatorConfig(min_input_mps=lo, max_input_mps=hi)
