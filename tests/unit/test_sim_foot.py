@@ -107,3 +107,35 @@ def test_an_exported_policy_card_names_a_non_default_foot(tmp_path):
     export_policy(model, vecnorm, tmp_path / 'capsule', {'training': {'steps': 0}})
     assert policy_foot(load_policy(tmp_path / 'toes')) == 'toes'
     assert 'foot_model' not in load_policy(tmp_path / 'capsule').card
+
+
+def test_a_walk_config_foot_overrides_the_policys():
+    runner = SimRunner(WalkConfig(speed_mps=1.2, foot='toes'), None)
+    assert runner.env.sim.config.foot == 'toes'
+    assert SimRunner(WalkConfig(speed_mps=1.2), None).env.sim.config.foot == 'capsule'
+    with pytest.raises(ConfigError, match='foot'):
+        WalkConfig(foot='flat')
+
+
+def test_ecn_training_episodes_carry_the_foot():
+    from exo_sim.core.ecn.dataset import draw_episode_specs
+    from exo_sim.core.ecn.training import TrainEcnConfig
+    specs = draw_episode_specs(3, slope_deg=0.0, duration_s=1.0, seed=0, foot='toes')
+    assert {s.foot for s in specs} == {'toes'}
+    plain = draw_episode_specs(3, slope_deg=0.0, duration_s=1.0, seed=0)
+    assert [s.speed_mps for s in plain] == [s.speed_mps for s in specs]  # nothing else moves
+    assert TrainEcnConfig(terrain='level', out_dir='x', foot='toes').distill_config().foot \
+        == 'toes'
+    with pytest.raises(ConfigError, match='foot'):
+        TrainEcnConfig(terrain='level', out_dir='x', foot='flat')
+
+
+def test_the_sim_table_walks_with_the_foot_the_ecn_was_trained_with(tmp_path):
+    from exo_controller.core.ecn_torch import make_network
+    from exo_controller.core.model_io import save_model
+    from exo_sim.core.ecn.sim_table import walk_pair_files
+    models = tmp_path / 'models'
+    save_model(models / 'ecn_level', make_network(3), name='ecn_level', terrain='level',
+               training={'command': 'pytest', 'foot': 'toes'})
+    none, _, with_ecn, _ = walk_pair_files(tmp_path / 'out', models, 'level', 1.2, 1.0, None)
+    assert none['foot'] == with_ecn['foot'] == 'toes'

@@ -58,6 +58,10 @@ def add_parser(sub) -> None:
                    help='draw a gait style per episode (the human follows a varied reference: '
                    'hip offset and range, knee flexion, ankle offset, stride period; ranges '
                    'exo_sim.core.sim.reference.STYLE_RANGES; default %(default)s)')
+    p.add_argument('--foot', choices=('capsule', 'toes'), default=None,
+                   help="the simulated human's foot model (exo_sim/core/sim/model_builder.py): "
+                   'capsule (one rigid sole) or toes (a passive toe joint); default: the one '
+                   'the human policy was trained with (its card)')
     p.add_argument('--ensemble', type=int, default=3,
                    help='networks trained with seeds SEED, SEED+1, ...; their mean is distilled '
                    'into the shipped one (default 3; 1 = one network)')
@@ -129,6 +133,7 @@ def run(args) -> int:
                              target_lowpass_hz=args.target_lowpass_hz or None,
                              input_noise=args.input_noise,
                              style_ranges=method.style_ranges(args.gait_styles),
+                             foot=args.foot,
                              command=command, workers=workers,
                              ray_address=args.ray_address, **size)
         if grid:

@@ -22,6 +22,8 @@ def add_parser(sub) -> None:
                    "'none' = reference PD only, for myoleg the controller alone)")
     p.add_argument('--delay', type=float, default=0.025, help='actuation delay, s')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--foot', choices=('capsule', 'toes'), default=None,
+                   help="the planar human's foot model (default: the policy's, from its card)")
     p.add_argument('--bag', action='store_true',
                    help='also write <out>/bag (rosbag2 MCAP of the run)')
     p.add_argument('--no-speed-regulation', action='store_true',
@@ -140,10 +142,13 @@ def run(args) -> int:
     from exo_sim.core.walk.runner import WalkConfig
     from exo_sim.core.walk.files import write_walk_files
     from exo_sim.core.walk.walk import run_walk
+    if args.human == 'myoleg' and args.foot is not None:
+        print('exo-sim walk: --foot is a setting of the planar human', file=sys.stderr)
+        return 2
     try:
         config = WalkConfig(speed_mps=args.speed, slope_deg=args.slope, height_m=args.height,
                             mass_kg=args.mass, actuation_delay_s=args.delay, seed=args.seed,
-                            speed_regulation=not args.no_speed_regulation)
+                            speed_regulation=not args.no_speed_regulation, foot=args.foot)
         policy = _policy(args)
         if args.video:  # a file type it cannot write is refused before the walk
             from exo_sim.core.sim.myoleg_render import check_video_path

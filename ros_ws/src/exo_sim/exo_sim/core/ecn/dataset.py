@@ -68,6 +68,7 @@ class EpisodeSpec:
     """One collection episode. Speed m/s, slope deg, height m, mass kg, delay s, duration s.
 
     ``style``: the variation of the reference gait the human follows (default none).
+    ``foot``: the simulated foot model (``model_builder.FOOT_MODELS``); None = the policy's.
     """
 
     speed_mps: float
@@ -79,12 +80,14 @@ class EpisodeSpec:
     duration_s: float
     hip_angle_offset_rad: float = 0.0
     style: GaitStyle = GaitStyle()
+    foot: str | None = None
 
 
 def draw_episode_specs(n_episodes: int, *, slope_deg: float, duration_s: float,
                        seed: int,
                        hip_offset_range_rad: tuple[float, float] = (0.0, 0.0),
-                       style_ranges: GaitStyleRanges | None = None) -> list[EpisodeSpec]:
+                       style_ranges: GaitStyleRanges | None = None,
+                       foot: str | None = None) -> list[EpisodeSpec]:
     """Draw ``n_episodes`` tasks with a fixed seed (same seed, same list).
 
     Speed ~ Normal(1.3, 0.35) clipped to [0.65, 2.0] m/s; body size fraction uniform in [0, 1]
@@ -92,7 +95,8 @@ def draw_episode_specs(n_episodes: int, *, slope_deg: float, duration_s: float,
     4th episode (0, 4, 8, ...) at the default 0.025 s; hip angle offset uniform in
     ``hip_offset_range_rad`` (rad, added to both hip angles the ECN sees); with
     ``style_ranges`` a gait style per episode (:meth:`GaitStyleRanges.draw`) from a generator
-    of its own, so the other fields are those drawn without styles.
+    of its own, so the other fields are those drawn without styles; ``foot`` for every
+    episode (None = the policy's).
     """
     if n_episodes < 1 or duration_s <= 0:
         raise ConfigError(f'need n_episodes >= 1 and duration_s > 0, got {n_episodes}, '
@@ -114,7 +118,7 @@ def draw_episode_specs(n_episodes: int, *, slope_deg: float, duration_s: float,
                                  duration_s=float(duration_s),
                                  hip_angle_offset_rad=round(offset, 4),
                                  style=(style_ranges.draw(style_rng) if style_ranges is not None
-                                        else GaitStyle())))
+                                        else GaitStyle()), foot=foot))
     return specs
 
 
@@ -224,7 +228,8 @@ def collect_episode(spec: EpisodeSpec, policy: WalkPolicy | None, ecn: EcnPolicy
     """
     config = WalkConfig(speed_mps=spec.speed_mps, slope_deg=spec.slope_deg,
                         height_m=spec.height_m, mass_kg=spec.mass_kg,
-                        actuation_delay_s=spec.delay_s, seed=spec.seed, style=spec.style)
+                        actuation_delay_s=spec.delay_s, seed=spec.seed, style=spec.style,
+                        foot=spec.foot)
     runner = SimRunner(config, policy)
     dt = config.control_dt_s
     eff = effective_delay_s(spec.delay_s, config.physics_dt_s)

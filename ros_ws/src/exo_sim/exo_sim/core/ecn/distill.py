@@ -71,6 +71,8 @@ class DistillConfig:
     hip_offset_range_rad: tuple[float, float] = (0.0, 0.0)
     input_noise: float = 0.0
     style_ranges: GaitStyleRanges | None = None
+    #: the foot model of the distillation walks (None = the policy's)
+    foot: str | None = None
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.steps < 1 or self.batch_size < 1:
@@ -110,7 +112,7 @@ def collect_states(teacher: EcnFunction, policies: Sequence[WalkPolicy], slope_d
     specs = draw_episode_specs(cfg.episodes, slope_deg=slope_deg, duration_s=cfg.episode_s,
                                seed=cfg.data_seed,
                                hip_offset_range_rad=cfg.hip_offset_range_rad,
-                               style_ranges=cfg.style_ranges)
+                               style_ranges=cfg.style_ranges, foot=cfg.foot)
     parts, falls = [], 0
     for e, spec in enumerate(specs):
         episode = collect_episode(spec, policies[e % len(policies)], teacher)

@@ -72,19 +72,25 @@ def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, dur
                     policy, *, reuse: bool = False) -> tuple[dict, dict, dict, dict]:
     """Walk (or, with ``reuse``, read the kept walk) without and with the terrain's ECN.
 
+    Both walks use the foot model the ECN was trained with (its card's ``training.foot``;
+    none recorded = the policy's).
+
     :returns: (summary, timeseries) without the ECN, then with it.
     :raises ExoControllerError: the terrain's ECN cannot be loaded.
     """
     import json
+    from exo_controller.core.model_io import load_model
     from exo_sim.core.walk.files import read_timeseries, write_walk_files
     from exo_sim.core.walk.runner import WalkConfig
     from exo_sim.core.walk.walk import run_walk
+    ecn_dir = str(models / f'ecn_{terrain}')
+    foot = (load_model(ecn_dir).card.get('training') or {}).get('foot')
     found = []
-    for ecn in (None, str(models / f'ecn_{terrain}')):
+    for ecn in (None, ecn_dir):
         folder = out / terrain / f'{speed_mps:g}' / ('ecn' if ecn else 'none')
         if not (reuse and (folder / 'summary.json').is_file()):
             config = WalkConfig(speed_mps=speed_mps, slope_deg=TERRAINS[terrain],
-                                actuation_delay_s=ACTUATION_DELAY_S)
+                                actuation_delay_s=ACTUATION_DELAY_S, foot=foot)
             write_walk_files(folder, run_walk(config, duration_s, policy=policy, ecn=ecn))
         found += [json.loads((folder / 'summary.json').read_text()),
                   read_timeseries(folder / 'timeseries.csv')]

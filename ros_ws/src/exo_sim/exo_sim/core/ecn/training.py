@@ -53,7 +53,8 @@ from exo_sim.core.ecn.fit import (evaluate_loss, fit_ecn, fold_scaler, InputScal
                                   normalized_target, W_REG)
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.workers import check_ray_address, check_workers
-from exo_sim.core.walk.runner import resolve_policy
+from exo_sim.core.walk.runner import policy_foot, resolve_policy
+from exo_sim.core.sim.model_builder import FOOT_MODELS
 from exo_sim.core.sim.reference import GaitStyleRanges
 from exo_sim.core.sim.sensors import PELVIS_TILT_RAD
 
@@ -80,6 +81,8 @@ class TrainEcnConfig:
     :param target_lowpass_hz: zero-phase low-pass cutoff of the biological moment series
         before the pairing, Hz (``ecn_dataset.lowpass``); None = raw simulated moments.
         Default :data:`method.TARGET_LOWPASS_HZ`.
+    :param foot: the simulated human's foot model (``model_builder.FOOT_MODELS``) for every
+        episode, the distillation's too; None = the one the policy was trained with.
     :param style_ranges: gait style ranges drawn per episode (the human follows a varied
         reference gait, :class:`~exo_sim.core.sim.reference.GaitStyleRanges`); None = the
         unvaried reference. Default :func:`method.default_style_ranges`.
@@ -118,6 +121,7 @@ class TrainEcnConfig:
     target_lowpass_hz: float | None = method.TARGET_LOWPASS_HZ
     input_noise: float = method.INPUT_NOISE
     style_ranges: GaitStyleRanges | None = method.default_style_ranges()
+    foot: str | None = None
     ensemble: int = 3
     distill_episodes: int = 30
     distill_steps: int = 6000
@@ -137,6 +141,8 @@ class TrainEcnConfig:
         if self.target_lowpass_hz is not None and not 0.0 < self.target_lowpass_hz < 50.0:
             raise ConfigError('target_lowpass_hz must lie in (0, 50) Hz (the 100 Hz control '
                               f'rate\'s Nyquist), got {self.target_lowpass_hz}')
+        if self.foot is not None and self.foot not in FOOT_MODELS:
+            raise ConfigError(f'foot must be one of {FOOT_MODELS} or None, got {self.foot!r}')
         if not (math.isfinite(self.input_noise) and 0.0 <= self.input_noise <= 2.0):
             raise ConfigError(f'input_noise must lie in [0, 2], got {self.input_noise}')
         if self.distill_episodes < 0 or self.distill_steps < 1:
@@ -155,7 +161,8 @@ class TrainEcnConfig:
                              steps=self.distill_steps, batch_size=self.batch_size,
                              learning_rate=self.learning_rate, seed=self.seed,
                              mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad,
-                             input_noise=self.input_noise, style_ranges=self.style_ranges)
+                             input_noise=self.input_noise, style_ranges=self.style_ranges,
+                             foot=self.foot)
 
 
 def _rms(x: np.ndarray) -> float:
@@ -226,7 +233,7 @@ def _train_member(cfg: TrainEcnConfig, seed: int, pool: list, slope: float,
         specs = draw_episode_specs(cfg.episodes, slope_deg=slope, duration_s=cfg.episode_s,
                                    seed=seed * 1000 + it,
                                    hip_offset_range_rad=cfg.hip_offset_range_rad,
-                                   style_ranges=cfg.style_ranges)
+                                   style_ranges=cfg.style_ranges, foot=cfg.foot)
 
         def report(e: int, episode: EpisodeData, it: int = it) -> None:
             spec = episode.spec
@@ -385,6 +392,7 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
              'training_steps': p.card.get('training', {}).get('steps')} for p in pool[1:]],
         'gait_styles': (None if cfg.style_ranges is None else
                         {name: list(r) for name, r in cfg.style_ranges.items()}),
+        'foot': cfg.foot or policy_foot(policy),
         'input_scaling': 'standardized during training, folded into layer 1 at export',
         'mirror_augmentation': cfg.mirror,
         'target_lowpass_hz': cfg.target_lowpass_hz,

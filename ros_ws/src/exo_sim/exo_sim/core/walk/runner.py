@@ -43,6 +43,8 @@ class WalkConfig:
         policy gets ``speed_mps`` unchanged.
     :param style: variation of the reference gait the human follows
         (:class:`~exo_sim.core.sim.reference.GaitStyle`; the default changes nothing).
+    :param foot: the foot model (``model_builder.FOOT_MODELS``); None = the one the policy was
+        trained with (:func:`policy_foot`).
     """
 
     speed_mps: float = 1.2
@@ -55,13 +57,14 @@ class WalkConfig:
     physics_dt_s: float = 0.002
     speed_regulation: bool = True
     style: GaitStyle = GaitStyle()
+    foot: str | None = None
 
     def __post_init__(self) -> None:
         if not 0.3 <= self.speed_mps <= 3.0:
             raise ConfigError(f'speed_mps must be in [0.3, 3.0], got {self.speed_mps}')
         SimConfig(height_m=self.height_m, mass_kg=self.mass_kg, slope_deg=self.slope_deg,
                   physics_dt_s=self.physics_dt_s, control_dt_s=self.control_dt_s,
-                  actuation_delay_s=self.actuation_delay_s)
+                  actuation_delay_s=self.actuation_delay_s, foot=self.foot or 'capsule')
 
 
 @dataclass
@@ -155,7 +158,7 @@ class SimRunner:
         sim_cfg = replace(SimConfig(), physics_dt_s=config.physics_dt_s,
                           control_dt_s=config.control_dt_s,
                           actuation_delay_s=config.actuation_delay_s,
-                          foot=policy_foot(policy))
+                          foot=config.foot or policy_foot(policy))
         ranges = TaskRanges(speed_mps=(config.speed_mps, config.speed_mps))
         lo, hi = speed_input_range_mps(policy)
         regulator = (SpeedRegulatorConfig(min_input_mps=lo, max_input_mps=hi)

@@ -91,6 +91,12 @@ def run_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | None
     return WalkResult(summary=summary, records=records)
 
 
+def _foot(runner) -> str | None:
+    """The planar human's foot model (``SimConfig.foot``); None for a runner without one."""
+    sim = getattr(getattr(runner, 'env', None), 'sim', None)
+    return getattr(getattr(sim, 'config', None), 'foot', None)
+
+
 def walk_summary(runner: SimRunner, records: list[StepRecord], wall_s: float, *,
                  duration_s: float, policy: WalkPolicy | None, ecn_info: dict | None,
                  extra: dict | None = None) -> dict:
@@ -114,6 +120,7 @@ def walk_summary(runner: SimRunner, records: list[StepRecord], wall_s: float, *,
                'policy': (policy.card.get('path') if policy is not None else None),
                # the torque-driven planar human; a muscle model's extra overrides these
                'human_model': 'planar', 'muscle_count': 0,
+               'foot': _foot(runner),
                'effort': {'activation_sq_mean': None},
                **(extra or {}),
                'stride_period_reference_s': round(gait.stride_period_s, 4),
