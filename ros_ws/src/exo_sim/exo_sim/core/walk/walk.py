@@ -92,7 +92,7 @@ def run_walk(config: WalkConfig, duration_s: float, *, policy: WalkPolicy | None
 
 
 def _foot(runner) -> str | None:
-    """The planar human's foot model (``SimConfig.foot``); None for a runner without one."""
+    """Return the planar human's foot model (``SimConfig.foot``); None for other runners."""
     sim = getattr(getattr(runner, 'env', None), 'sim', None)
     return getattr(getattr(sim, 'config', None), 'foot', None)
 
