@@ -389,10 +389,11 @@ def train_ecn(cfg: TrainEcnConfig, progress: Callable[[str], None] = print) -> T
             {'path': str(p.card.get('path')),
              'sha256_policy_safetensors': file_sha256(Path(p.card.get('path'))
                                                       / 'policy.safetensors'),
-             'training_steps': p.card.get('training', {}).get('steps')} for p in pool[1:]],
+             'training_steps': p.card.get('training', {}).get('steps'),
+             'foot': cfg.foot or policy_foot(p)} for p in pool[1:]],
         'gait_styles': (None if cfg.style_ranges is None else
                         {name: list(r) for name, r in cfg.style_ranges.items()}),
-        'foot': cfg.foot or policy_foot(policy),
+        'foot': cfg.foot or policy_foot(policy),  # the main policy's (extra ones: above)
         'input_scaling': 'standardized during training, folded into layer 1 at export',
         'mirror_augmentation': cfg.mirror,
         'target_lowpass_hz': cfg.target_lowpass_hz,
