@@ -57,6 +57,24 @@ def test_statuses_and_zero_torque_on_bad_input(policy):
     assert statuses == [Status.WARMING_UP] * 3 + [Status.OK]
 
 
+def test_a_rejected_message_counts_as_a_bad_sample_in_both_modes(policy):
+    angle, velocity = gait(12)
+    ctrl = EcnController(policy)
+    for k in range(5):
+        ctrl.step(JointSample(k * 10 * MS, angle[k], velocity[k]))
+    cmd = ctrl.reject(50 * MS, received_ns=50 * MS)
+    assert cmd.status is Status.BAD_INPUT and not cmd.torque_nm.any() and cmd.stamp_ns == 50 * MS
+    assert ctrl.bad_samples == 1 and ctrl.last_fresh_received_ns == 50 * MS
+    statuses = [ctrl.step(JointSample(k * 10 * MS, angle[k], velocity[k])).status
+                for k in range(6, 10)]
+    assert statuses == [Status.WARMING_UP] * 3 + [Status.OK]  # a fresh history
+    timer = EcnController(policy, ControllerConfig(watchdog_s=0.05))
+    for k in range(5):
+        timer.push(JointSample(k * 10 * MS, angle[k], velocity[k]), received_ns=k * 10 * MS)
+    timer.reject(50 * MS, received_ns=50 * MS)
+    assert timer.command_at(55 * MS).status is Status.BAD_INPUT  # until a good sample
+
+
 def test_timer_mode_watchdog(policy):
     angle, velocity = gait(10)
     ctrl = EcnController(policy, ControllerConfig(watchdog_s=0.05))

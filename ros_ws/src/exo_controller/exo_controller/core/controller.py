@@ -286,6 +286,18 @@ class EcnController:
         self._delay.clear()
         return _WARMING_UP
 
+    def reject(self, stamp_ns: int, received_ns: int) -> TorqueCommand:
+        """Take a message that yields no sample (a joint or a value missing) as a bad sample.
+
+        Zero torque at once, the history restarts, ``bad_samples`` counts it and the watchdog
+        restarts from ``received_ns`` (the input is there, just unusable), exactly as for a
+        non-finite sample; until a good sample arrives the commands are ``bad_input`` zeros.
+
+        :returns: the zero command to publish now, stamped ``stamp_ns``.
+        """
+        self._reject(int(received_ns))
+        return self._zero(stamp_ns, _BAD_INPUT)
+
     def _reject(self, received_ns: int) -> None:
         # a bad sample restarts the watchdog (the node knows the input is there) and the history
         self._fresh_received_ns = received_ns

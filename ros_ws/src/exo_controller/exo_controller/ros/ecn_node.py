@@ -235,9 +235,13 @@ class EcnNode(Node):
         selected = self.mapper.select_pair(msg.name, msg.position, msg.velocity)
         if selected is None:
             self._warn_unmappable(msg)
-            self.controller.history.reset()
+            command = self.controller.reject(stamp_ns, self._now_ns())
             if self.config.trigger == 'message':
-                self._publish(TorqueCommand(stamp_ns, np.zeros(N_JOINTS), Status.BAD_INPUT))
+                self._restart_watchdog_if_fresh()
+                self._stale_published = False
+                self._publish(command)
+            else:
+                self._report(Status.BAD_INPUT)
             return
         sample = JointSample(stamp_ns, *selected)
         if self.config.trigger == 'message':
