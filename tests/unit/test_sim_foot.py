@@ -139,3 +139,12 @@ def test_the_sim_table_walks_with_the_foot_the_ecn_was_trained_with(tmp_path):
                training={'command': 'pytest', 'foot': 'toes'})
     none, _, with_ecn, _ = walk_pair_files(tmp_path / 'out', models, 'level', 1.2, 1.0, None)
     assert none['foot'] == with_ecn['foot'] == 'toes'
+
+
+def test_the_student_input_noise_is_its_own_setting():
+    from exo_sim.core.ecn.training import TrainEcnConfig
+    assert TrainEcnConfig(terrain='level', out_dir='x').distill_config().input_noise == 2.0
+    cfg = TrainEcnConfig(terrain='level', out_dir='x', distill_input_noise=0.0)
+    assert cfg.distill_config().input_noise == 0.0 and cfg.input_noise == 2.0
+    with pytest.raises(ConfigError, match='distill_input_noise'):
+        TrainEcnConfig(terrain='level', out_dir='x', distill_input_noise=3.0)

@@ -71,6 +71,9 @@ def add_parser(sub) -> None:
                    '30; 0 = ship the trained network, needs --ensemble 1)')
     p.add_argument('--distill-steps', type=int, default=6000,
                    help='Adam steps of the distillation fit (default 6000)')
+    p.add_argument('--distill-input-noise', type=float, default=None,
+                   help="input noise of the distillation's student fit, feature standard "
+                   'deviations (default: --input-noise)')
     p.add_argument('--human', choices=('planar', 'myoleg'), default='planar',
                    help='human model, as exo-sim walk --human; only planar can train an ECN '
                    'yet (myoleg is refused: its trained policy falls within seconds on level '
@@ -126,6 +129,7 @@ def run(args) -> int:
                 dict(iterations=args.iterations, episodes=args.episodes,
                      episode_s=args.episode_s, fit_steps=args.fit_steps,
                      distill_episodes=args.distill_episodes, distill_steps=args.distill_steps))
+        size['distill_input_noise'] = args.distill_input_noise
         cfg = TrainEcnConfig(terrain=terrains[0], out_dir=args.out, log_dir=args.log,
                              policy=args.policy, extra_policies=tuple(args.extra_policy),
                              seed=args.seed, ensemble=args.ensemble,

@@ -95,6 +95,8 @@ class TrainEcnConfig:
     :param distill_episodes: episodes of the distillation stage (:mod:`ecn_distill`); 0 = none
         (the trained network is shipped; needs ``ensemble`` = 1).
     :param distill_steps: Adam steps of the student fit.
+    :param distill_input_noise: the student fit's input noise (feature standard deviations);
+        None = ``input_noise`` (docs/validation.md, "The distillation").
     :param workers: processes collecting the episodes of an iteration (1 = this process); the
         data do not depend on it (:func:`~exo_sim.core.ecn.dataset.collect_episodes`).
     :param ray_address: collect the episodes as Ray tasks on this cluster ('local', 'auto' or
@@ -125,6 +127,7 @@ class TrainEcnConfig:
     ensemble: int = 3
     distill_episodes: int = 30
     distill_steps: int = 6000
+    distill_input_noise: float | None = None
     command: str = ''
     workers: int = 1
     ray_address: str | None = None
@@ -145,6 +148,11 @@ class TrainEcnConfig:
             raise ConfigError(f'foot must be one of {FOOT_MODELS} or None, got {self.foot!r}')
         if not (math.isfinite(self.input_noise) and 0.0 <= self.input_noise <= 2.0):
             raise ConfigError(f'input_noise must lie in [0, 2], got {self.input_noise}')
+        student_noise = self.distill_input_noise
+        if student_noise is not None and not (math.isfinite(student_noise)
+                                              and 0.0 <= student_noise <= 2.0):
+            raise ConfigError('distill_input_noise must lie in [0, 2], got '
+                              f'{self.distill_input_noise}')
         if self.distill_episodes < 0 or self.distill_steps < 1:
             raise ConfigError('distill_episodes must be >= 0 and distill_steps >= 1, got '
                               f'{self.distill_episodes}, {self.distill_steps}')
@@ -161,8 +169,9 @@ class TrainEcnConfig:
                              steps=self.distill_steps, batch_size=self.batch_size,
                              learning_rate=self.learning_rate, seed=self.seed,
                              mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad,
-                             input_noise=self.input_noise, style_ranges=self.style_ranges,
-                             foot=self.foot)
+                             input_noise=(self.input_noise if self.distill_input_noise is None
+                                          else self.distill_input_noise),
+                             style_ranges=self.style_ranges, foot=self.foot)
 
 
 def _rms(x: np.ndarray) -> float:
