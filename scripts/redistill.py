@@ -28,6 +28,7 @@ import sys
 
 def main(argv: list[str] | None = None) -> int:
     """Command line (see the module docstring); exit 2 on a run folder without teachers."""
+    from exo_sim.core.sim.model_builder import FOOT_MODELS
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--run', required=True, type=Path,
                    help='run folder of exo-sim train-ecn --log (holds teachers/seed_*/)')
@@ -40,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--steps', type=int, default=None, help='Adam steps (default the run\'s)')
     p.add_argument('--episodes', type=int, default=None, help='episodes (default the run\'s)')
     p.add_argument('--episode-s', type=float, default=None, help='s per episode')
-    p.add_argument('--foot', choices=('capsule', 'toes'), default=None,
+    p.add_argument('--foot', choices=FOOT_MODELS, default=None,
                    help="foot model of the walks (default the policy's)")
     p.add_argument('--out', required=True, type=Path, help='folder to write <out>/<model>/')
     args = p.parse_args(argv)

@@ -23,6 +23,7 @@ from exo_sim.cli_options import add_rollout_option, add_scale_out_options, resol
 
 
 def _add_train(sub) -> None:
+    from exo_sim.core.sim.model_builder import FOOT_MODELS
     p = sub.add_parser('train-hcn', help='train the human control policy with PPO')
     p.add_argument('--steps', type=int, default=4_000_000, help='total environment steps')
     p.add_argument('--out', default=None, help='run folder (default runs/hcn)')
@@ -57,7 +58,7 @@ def _add_train(sub) -> None:
                    help='human model: planar (torque-driven; default) or myoleg (80 muscles: '
                         'a residual policy on its reference-tracking controller, random exo '
                         'assistance; hcn/myoleg_env.py)')
-    p.add_argument('--foot', choices=('capsule', 'toes'), default='capsule',
+    p.add_argument('--foot', choices=FOOT_MODELS, default='capsule',
                    help="the planar human's foot: capsule (one rigid sole; default) or toes "
                         '(a passive toe joint; sim/model_builder.py); recorded in the card, '
                         'walks with the policy use it')

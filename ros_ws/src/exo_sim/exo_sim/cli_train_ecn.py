@@ -17,6 +17,7 @@ import sys
 
 def add_parser(sub) -> None:
     """Register ``train-ecn``."""
+    from exo_sim.core.sim.model_builder import FOOT_MODELS
     from exo_sim.core.ecn import method
     from exo_sim.core.ecn.dataset import TERRAIN_SLOPES_DEG
     p = sub.add_parser('train-ecn', help='train an ECN in the simulation (paper Eq. 2)')
@@ -58,7 +59,7 @@ def add_parser(sub) -> None:
                    help='draw a gait style per episode (the human follows a varied reference: '
                    'hip offset and range, knee flexion, ankle offset, stride period; ranges '
                    'exo_sim.core.sim.reference.STYLE_RANGES; default %(default)s)')
-    p.add_argument('--foot', choices=('capsule', 'toes'), default=None,
+    p.add_argument('--foot', choices=FOOT_MODELS, default=None,
                    help="the simulated human's foot model (exo_sim/core/sim/model_builder.py): "
                    'capsule (one rigid sole) or toes (a passive toe joint); default: the one '
                    'the human policy was trained with (its card)')

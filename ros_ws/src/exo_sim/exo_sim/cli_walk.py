@@ -9,6 +9,7 @@ import sys
 
 def add_parser(sub) -> None:
     """Register ``walk``."""
+    from exo_sim.core.sim.model_builder import FOOT_MODELS
     from exo_sim.core.sim.anthropometry import MEDIAN_HEIGHT_M, MEDIAN_MASS_KG
     p = sub.add_parser('walk', help='simulate one walk and write summary.json')
     p.add_argument('--speed', type=float, required=True, help='commanded speed, m/s')
@@ -22,7 +23,7 @@ def add_parser(sub) -> None:
                    "'none' = reference PD only, for myoleg the controller alone)")
     p.add_argument('--delay', type=float, default=0.025, help='actuation delay, s')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--foot', choices=('capsule', 'toes'), default=None,
+    p.add_argument('--foot', choices=FOOT_MODELS, default=None,
                    help="the planar human's foot model (default: the policy's, from its card)")
     p.add_argument('--bag', action='store_true',
                    help='also write <out>/bag (rosbag2 MCAP of the run)')

@@ -32,16 +32,17 @@ def run_summary(label: str, document: dict, model: str) -> dict:
         key's mean.
     :raises ValueError: ``model`` was not evaluated in the document.
     """
-    rows = [r for r in transfer_rows(document) if r['model'] == model]
+    all_rows = transfer_rows(document)
+    rows = [r for r in all_rows if r['model'] == model]
     if not rows:
         raise ValueError(f'{label}: no trials of model {model!r} (found: '
-                         f'{sorted({r["model"] for r in transfer_rows(document)})})')
+                         f'{sorted({r["model"] for r in all_rows})})')
     sets = {r['subject']: {k: r['xcorr'].get(k) for k in XCORR_KEYS} for r in rows}
     means = {}
     for key in XCORR_KEYS:
         values = [v[key] for v in sets.values() if v[key] is not None]
         means[key] = round(mean(values), 4) if values else None
-    calls = [ok for subject in verdicts(transfer_rows(document)).values()
+    calls = [ok for subject in verdicts(all_rows).values()
              for name, ok in subject.items() if name.split(':')[0] == model and ok is not None]
     targets = {k: means[k] is not None and means[k] >= t for k, t in DEV_TARGETS.items()}
     won = sum(calls)

@@ -84,11 +84,15 @@ def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, dur
     from exo_sim.core.walk.runner import WalkConfig
     from exo_sim.core.walk.walk import run_walk
     ecn_dir = str(models / f'ecn_{terrain}')
-    foot = (load_model(ecn_dir).card.get('training') or {}).get('foot')
+    folders = {ecn: out / terrain / f'{speed_mps:g}' / ('ecn' if ecn else 'none')
+               for ecn in (None, ecn_dir)}
+    to_walk = [ecn for ecn, folder in folders.items()
+               if not (reuse and (folder / 'summary.json').is_file())]
+    # kept walks need no model: its card is read only when something is walked
+    foot = (load_model(ecn_dir).card.get('training') or {}).get('foot') if to_walk else None
     found = []
-    for ecn in (None, ecn_dir):
-        folder = out / terrain / f'{speed_mps:g}' / ('ecn' if ecn else 'none')
-        if not (reuse and (folder / 'summary.json').is_file()):
+    for ecn, folder in folders.items():
+        if ecn in to_walk:
             config = WalkConfig(speed_mps=speed_mps, slope_deg=TERRAINS[terrain],
                                 actuation_delay_s=ACTUATION_DELAY_S, foot=foot)
             write_walk_files(folder, run_walk(config, duration_s, policy=policy, ecn=ecn))

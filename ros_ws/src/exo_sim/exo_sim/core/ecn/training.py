@@ -54,7 +54,7 @@ from exo_sim.core.ecn.fit import (evaluate_loss, fit_ecn, fold_scaler, InputScal
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.scale.workers import check_ray_address, check_workers
 from exo_sim.core.walk.runner import policy_foot, resolve_policy
-from exo_sim.core.sim.model_builder import FOOT_MODELS
+from exo_sim.core.sim.model_builder import ModelOptions
 from exo_sim.core.sim.reference import GaitStyleRanges
 from exo_sim.core.sim.sensors import PELVIS_TILT_RAD
 
@@ -144,8 +144,8 @@ class TrainEcnConfig:
         if self.target_lowpass_hz is not None and not 0.0 < self.target_lowpass_hz < 50.0:
             raise ConfigError('target_lowpass_hz must lie in (0, 50) Hz (the 100 Hz control '
                               f'rate\'s Nyquist), got {self.target_lowpass_hz}')
-        if self.foot is not None and self.foot not in FOOT_MODELS:
-            raise ConfigError(f'foot must be one of {FOOT_MODELS} or None, got {self.foot!r}')
+        if self.foot is not None:
+            ModelOptions(foot=self.foot)  # a foot model that exists
         if not (math.isfinite(self.input_noise) and 0.0 <= self.input_noise <= 2.0):
             raise ConfigError(f'input_noise must lie in [0, 2], got {self.input_noise}')
         student_noise = self.distill_input_noise

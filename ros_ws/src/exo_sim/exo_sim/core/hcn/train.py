@@ -48,7 +48,6 @@ import time
 import numpy as np
 
 from exo_sim.core.hcn.env import ExoWalkEnv, FULL_RANGES, TaskRanges
-from exo_sim.core.sim.model_builder import FOOT_MODELS
 from exo_sim.core.sim.reference import STYLE_RANGES
 from exo_sim.core.sim.simulator import SimConfig
 from exo_sim.core.hcn.reward import REWARD_VERSION
@@ -126,8 +125,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         check_workers(self.workers)
-        if self.foot not in FOOT_MODELS:
-            raise ConfigError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
+        SimConfig(foot=self.foot)  # a foot model that exists
         if self.foot != 'capsule' and self.human != 'planar':
             raise ConfigError('foot is a setting of the planar human only')
         check_ray_address(self.ray_address)

@@ -155,6 +155,7 @@ def _actor_mean(sb3_policy, obs: np.ndarray) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line (see the module docstring)."""
+    from exo_sim.core.sim.model_builder import FOOT_MODELS
     p = argparse.ArgumentParser(prog='python -m exo_sim.core.mcn.myoleg_warm_start',
                                 description=__doc__.splitlines()[0])
     p.add_argument('policy', help='exported MyoLeg policy folder')
@@ -170,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--speed-regulation', action='store_true')
     p.add_argument('--corner-envs', type=int, default=0)
     p.add_argument('--gait-styles', action='store_true')
-    p.add_argument('--foot', choices=('capsule', 'toes'), default='capsule',
+    p.add_argument('--foot', choices=FOOT_MODELS, default='capsule',
                    help='planar human foot model of the run (default capsule)')
     p.add_argument('--log-std-init', type=float, default=-1.5,
                    help='log std of the exploration noise, action units (default -1.5)')

@@ -41,6 +41,7 @@ import math
 
 import mujoco
 
+from exo_sim.core.errors import ConfigError
 from exo_sim.core.sim.anthropometry import Anthropometry
 
 SIDES = ('l', 'r')
@@ -90,7 +91,7 @@ class ModelOptions:
 
     def __post_init__(self) -> None:
         if self.foot not in FOOT_MODELS:
-            raise ValueError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
+            raise ConfigError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
 
 
 def joint_kind(joint: str) -> str:
@@ -147,8 +148,7 @@ def _leg_xml(a: Anthropometry, side: str, foot: str = 'capsule') -> str:
     th, sh, ft = a.thigh, a.shank, a.foot
     heel_x = -0.25 * ft.length_m
     com_x = heel_x + ft.com_from_proximal_m
-    foot_mass = ft.mass_kg * (1.0 if foot == 'capsule' else 1.0 - TOE_MASS_FRACTION)
-    foot_inertia = ft.inertia_kgm2 * (1.0 if foot == 'capsule' else 1.0 - TOE_MASS_FRACTION)
+    kept = 1.0 if foot == 'capsule' else 1.0 - TOE_MASS_FRACTION  # the toes take the rest
     r = JOINT_RANGE_DEG
     return f'''
     <body name="thigh_{side}" pos="0 {y:.4f} 0">
@@ -164,7 +164,8 @@ def _leg_xml(a: Anthropometry, side: str, foot: str = 'capsule') -> str:
         <geom name="shank_{side}" type="capsule" fromto="0 0 0 0 0 {-sh.length_m:.4f}"
               size="0.04" contype="0" conaffinity="0" rgba="0.8 0.6 0.5 1"/>
         <body name="foot_{side}" pos="0 0 {-sh.length_m:.5f}">
-          {_inertial(foot_mass, (com_x, 0, -0.5 * a.ankle_height_m), foot_inertia)}
+          {_inertial(kept * ft.mass_kg, (com_x, 0, -0.5 * a.ankle_height_m),
+                     kept * ft.inertia_kgm2)}
           <joint name="ankle_dorsi_{side}" type="hinge" axis="0 -1 0"
                  range="{r['ankle'][0]} {r['ankle'][1]}"/>
           {_sole_xml(a, side, foot)}

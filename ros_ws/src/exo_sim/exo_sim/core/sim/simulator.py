@@ -28,7 +28,7 @@ from exo_sim.core.sim.anthropometry import Anthropometry, make_anthropometry, ME
 from exo_sim.core.sim.delay import DelayLine, effective_delay_s
 from exo_sim.core.errors import ConfigError
 from exo_sim.core.sim.model_builder import build_model, EXO_JOINTS, EXO_MAX_TORQUE_NM, \
-    FOOT_MODELS, joint_kind, KD_PER_KG, KP_PER_KG, LEG_JOINTS, ModelOptions, set_slope
+    joint_kind, KD_PER_KG, KP_PER_KG, LEG_JOINTS, ModelOptions, set_slope
 
 MAX_SLOPE_DEG = 15.0
 
@@ -56,8 +56,7 @@ class SimConfig:
     foot: str = 'capsule'
 
     def __post_init__(self) -> None:
-        if self.foot not in FOOT_MODELS:
-            raise ConfigError(f'foot must be one of {FOOT_MODELS}, got {self.foot!r}')
+        ModelOptions(foot=self.foot)  # a foot model that exists
         if abs(self.slope_deg) > MAX_SLOPE_DEG:
             raise ConfigError(f'slope_deg must be within +/-{MAX_SLOPE_DEG}, got '
                               f'{self.slope_deg}')
