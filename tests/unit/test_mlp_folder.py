@@ -59,8 +59,8 @@ def _policy(seed=0):
 def test_every_committed_card_carries_the_digest_of_its_weights():
     folders = _committed_folders()
     # 5 ECNs, the MCN, the MyoLeg MCN, the terrain selector, the human policy, the MyoLeg human
-    # policy and the 8 of the pool
-    assert len(folders) == 18
+    # policy and the 9 of the pool
+    assert len(folders) == 19
     with warnings.catch_warnings():
         warnings.simplefilter('error', UnverifiedWeightsWarning)
         for folder, loader in folders:

@@ -64,6 +64,13 @@ def test_the_versions_differ_where_their_specs_do(reference):
     moment_5 = reference['v5/incline_10/terms'][:, TERMS.index('moment')]
     moment_3 = reference['v3/incline_10/terms'][:, TERMS.index('moment')]
     assert np.all(moment_5 == 1.0) and np.all(moment_3 < 1.0)
+    # v8 is v7 with the heel term spared on slopes steeper than 5 deg
+    heel = TERMS.index('heel')
+    assert np.all(reference['v8/incline_10/terms'][:, heel] == 1.0)
+    assert np.any(reference['v7/incline_10/terms'][:, heel] < 1.0)
+    assert np.any(reference['v8/level/terms'][:, heel] < 1.0)
+    assert reward_spec(8).heel_scored(5.0) and not reward_spec(8).heel_scored(-10.0)
+    assert reward_spec(7).heel_scored(10.0)
 
 
 def test_specs_are_frozen_and_the_table_is_read_only():
@@ -92,7 +99,7 @@ def test_bad_specs_and_versions_are_refused_with_what_was_found():
     with pytest.raises(ConfigError, match='>= 0'):
         dataclasses.replace(good, weights=(('pose', -0.1), ('velocity', 0.45))
                             + good.weights[2:])
-    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7\], got 9'):
+    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7, 8\], got 9'):
         reward_spec(9)
     with pytest.raises(ConfigError, match='reward_version'):
         ExoWalkEnv(reward_version=0)

@@ -340,7 +340,7 @@ class ExoWalkEnv(gym.Env):
             'moment': (math.exp(-spec.moment_sharpness * float(np.sum(
                 (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2)))
                 if spec.moment_imitated(self.slope_deg) else 1.0),
-            'heel': self._heel_term(),
+            'heel': self._heel_term() if spec.heel_scored(self.slope_deg) else 1.0,
         }
         return spec.total(terms), terms
 

@@ -20,6 +20,7 @@ current phase, v_cmd the episode's commanded speed, tau_bio the biological joint
   ``sigmoid((z_toe - z_heel) / 0.01 m)``: 1 when the heel is the lower end of the sole, 0.5
   flat, near 0 toe-first; 1 when no leg is landing. No data curve is imitated: heel-first
   landing is what makes the ground reaction start behind the ankle in loading response.
+  Held at 1 where |slope| exceeds ``heel_max_slope_deg``.
 
 The versions: version 1 pose 0.40, contact 0.15, no moment term,
 instantaneous speed with k_v = 4, upright without lean; version 2 adds the moment term 0.10
@@ -29,8 +30,10 @@ incline); version 4 has version 3's speed and posture terms with version 2's wei
 5 has version 3's terms with moment 0.25, pose 0.25, no effort term and no moment target on
 slopes steeper than 5 deg; version 6 has version 3's weights, version 5's slope rule and a 4x
 sharper moment term (k_m = 4; at a typical 0.3 N*m/kg error per joint version 3's term is still
-0.70); version 7 is version 6 with the heel term 0.10 (pose 0.25, contact 0.05). The versions
-before 7 give the heel term weight 0.
+0.70); version 7 is version 6 with the heel term 0.10 (pose 0.25, contact 0.05); version 8 is
+version 7 with the heel term held at 1 on slopes steeper than 5 deg, like the moment term (a
+heel-first landing on every slope made version 7's policy fall on 10 deg inclines). The
+versions before 7 give the heel term weight 0.
 """
 
 from __future__ import annotations
@@ -63,6 +66,8 @@ class RewardSpec:
     :param moment_sharpness: k_m of the moment term, 1 / (N*m/kg)^2.
     :param moment_max_slope_deg: |slope| above which the moment term is held at 1, deg;
         None = the moment term is imitated on every slope.
+    :param heel_max_slope_deg: |slope| above which the heel term is held at 1, deg; None = it
+        is scored on every slope.
     """
 
     version: int
@@ -72,6 +77,7 @@ class RewardSpec:
     uphill_lean: float
     moment_sharpness: float = 1.0
     moment_max_slope_deg: float | None = None
+    heel_max_slope_deg: float | None = None
 
     def __post_init__(self) -> None:
         names = tuple(name for name, _ in self.weights)
@@ -93,6 +99,10 @@ class RewardSpec:
     def moment_imitated(self, slope_deg: float) -> bool:
         """Tell whether the moment term is imitated on this slope (deg, incline +)."""
         return self.moment_max_slope_deg is None or abs(slope_deg) <= self.moment_max_slope_deg
+
+    def heel_scored(self, slope_deg: float) -> bool:
+        """Tell whether the heel term is scored on this slope (deg, incline +)."""
+        return self.heel_max_slope_deg is None or abs(slope_deg) <= self.heel_max_slope_deg
 
     def total(self, terms: Mapping[str, float]) -> float:
         """Return the reward of one step: the weighted sum of ``terms``.
@@ -147,6 +157,9 @@ REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec
                moment_sharpness=4.0, moment_max_slope_deg=5.0),
     RewardSpec(7, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10),
                **_STRIDE_SPEED, moment_sharpness=4.0, moment_max_slope_deg=5.0),
+    RewardSpec(8, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10),
+               **_STRIDE_SPEED, moment_sharpness=4.0, moment_max_slope_deg=5.0,
+               heel_max_slope_deg=5.0),
 )})
 
 
