@@ -34,6 +34,9 @@ def test_ecn_sim_table_walks_reuses_and_writes_cards(tmp_path, untrained_models_
     doc = json.loads((out / 'sim_table.json').read_text())
     (row,) = doc['rows']
     assert row['terrain'] == 'level' and row['walked_s'] == {'none': 2.0, 'ecn': 2.0}
+    # without --policy each ECN walks with the human its card names (here none: the default)
+    from exo_sim.core.walk.runner import default_policy_dir
+    assert Path(row['policy']).resolve() == default_policy_dir().resolve()
     assert row['hip']['none']['exo_rms_nm'] == 0.0 and row['hip']['ecn']['exo_rms_nm'] > 0.0
     for side in ('none', 'ecn'):
         assert (out / 'level' / '1.2' / side / 'timeseries.csv').is_file()
@@ -45,6 +48,32 @@ def test_ecn_sim_table_walks_reuses_and_writes_cards(tmp_path, untrained_models_
     assert main(argv + ['--reuse']) == 0
     assert json.loads((out / 'sim_table.json').read_text())['rows'] == doc['rows']
     assert 'level 1.2 m/s: RMS bio hip' in capsys.readouterr().out
+
+
+def test_the_sim_table_walks_each_ecn_with_the_human_its_card_names(tmp_path, monkeypatch,
+                                                                    untrained_models_dir):
+    from exo_controller.core.model_io import load_model, save_model
+    from exo_sim.core.ecn.sim_table import training_policy_dir
+    from exo_sim.core.errors import ConfigError
+    from exo_controller.core.mlp_folder import file_sha256
+    assert training_policy_dir({}) == '' and training_policy_dir({'human_policy': {}}) == ''
+    pool = POOL / 'hcn_v8_21735232'
+    named = {'path': 'models/human_policy_pool/hcn_v8_21735232',
+             'sha256_policy_safetensors': file_sha256(pool / 'policy.safetensors')}
+    monkeypatch.chdir(tmp_path)  # a relative models/ path is found in the repository
+    assert Path(training_policy_dir({'human_policy': named})).resolve() == pool.resolve()
+    with pytest.raises(ConfigError, match='not the human policy the ECN was trained with'):
+        training_policy_dir({'human_policy': dict(named, sha256_policy_safetensors='0' * 64)})
+    # an ECN whose card names the pool policy walks with it
+    m = load_model(untrained_models_dir / 'ecn_level')
+    save_model(tmp_path / 'models' / 'ecn_level', m.network, name=m.card['name'],
+               terrain=m.card['terrain'], training=dict(m.card['training'], human_policy=named),
+               metrics={}, max_torque_nm=m.card['max_torque_nm'],
+               default_delay_s=m.card['default_delay_s'])
+    assert main(['ecn-sim-table', '--models', str(tmp_path / 'models'), '--terrains', 'level',
+                 '--speeds', '1.2', '--duration', '2', '--out', str(tmp_path / 'sim')]) == 0
+    (row,) = json.loads((tmp_path / 'sim' / 'sim_table.json').read_text())['rows']
+    assert Path(row['policy']).resolve() == pool.resolve()
 
 
 def test_ecn_sim_table_bad_input_exits_2(tmp_path, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -314,3 +315,18 @@ def test_train_ecn_all_jobs_take_the_per_terrain_ensemble(tmp_path):
         # the card's command reproduces the run
         assert (f'--ensemble {expected}' in cfg.command) == (terrain in method.ENSEMBLE_BY_TERRAIN)
     assert by_terrain['level'].ensemble == 9 and by_terrain['incline_5'].ensemble == 3
+
+
+def test_train_ecn_all_jobs_take_the_per_terrain_policy_unless_one_is_given(tmp_path):
+    from exo_sim.core.ecn import method, train_all
+    for policy in (None, 'some/policy'):
+        jobs = train_all.terrain_jobs(tmp_path / 'models', tmp_path / 'runs', policy)
+        for job in jobs:
+            cfg = job.config
+            want = policy or method.POLICY_BY_TERRAIN.get(cfg.terrain, train_all.MAIN_POLICY)
+            assert cfg.policy == want and f'--policy {want} ' in cfg.command
+    level = train_all.terrain_policy('level')
+    assert level == method.POLICY_BY_TERRAIN['level'] != train_all.MAIN_POLICY
+    # the shipped policy is committed (a path relative to the repository root)
+    assert (Path(__file__).resolve().parents[2] / level / 'policy_card.json').is_file()
+    assert train_all.terrain_policy('incline_10') == train_all.MAIN_POLICY

@@ -43,8 +43,9 @@ def add_parsers(sub) -> None:
                        help='walks with vs without each terrain ECN: the in-simulation table',
                        description=__doc__.split('\n\n')[0],
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--policy', default='',
-                   help='human policy folder (default models/human_policy)')
+    p.add_argument('--policy', default=None,
+                   help='human policy folder of every walk (default: the one each ECN was '
+                   'trained with, its card\'s training.human_policy)')
     p.add_argument('--terrains', default=','.join(TERRAINS),
                    help='comma-separated (default: %(default)s)')
     p.add_argument('--out', default='out/ecn_sim', help='output folder (default: %(default)s)')
@@ -57,8 +58,10 @@ def add_parsers(sub) -> None:
                        help='train the five terrain ECNs as shipped, then their sim table',
                        description=__doc__.split('\n\n')[0],
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--policy', default=MAIN_POLICY,
-                   help='main human policy (default: %(default)s)')
+    p.add_argument('--policy', default=None,
+                   help=f'human policy of every terrain (default: each terrain\'s shipped one, '
+                   f'{MAIN_POLICY} but for {_shipped_policies()}); the in-simulation table '
+                   f'walks with it (default: each ECN with its own)')
     p.add_argument('--terrains', default=','.join(TERRAIN_ORDER),
                    help='comma-separated, in training order (default: %(default)s)')
     p.add_argument('--jobs', type=int, default=1,
@@ -70,6 +73,12 @@ def add_parsers(sub) -> None:
     p.add_argument('--smoke', action='store_true',
                    help='CI smoke: the settings of train-ecn --smoke, no table')
     p.set_defaults(func=run_train_all)
+
+
+def _shipped_policies() -> str:
+    """'terrain: policy' of the terrains whose shipped ECN has its own human policy."""
+    from exo_sim.core.ecn import method
+    return ', '.join(f'{t}: {p}' for t, p in method.POLICY_BY_TERRAIN.items())
 
 
 def _terrains(text: str, command: str) -> list[str] | None:
@@ -93,8 +102,11 @@ def _speeds(text: str, command: str) -> list[float] | None:
         return None
 
 
-def _table(args, out: str, policy_arg: str, write_cards: bool, command: str) -> int:
-    """Build, write and report the in-simulation table; returns the exit code."""
+def _table(args, out: str, policy_arg: str | None, write_cards: bool, command: str) -> int:
+    """Build, write and report the in-simulation table; returns the exit code.
+
+    ``policy_arg`` None: each ECN walks with the human it was trained with.
+    """
     import json
     from exo_controller.core.errors import ExoControllerError
     from exo_sim.core.ecn import sim_table
@@ -114,7 +126,7 @@ def _table(args, out: str, policy_arg: str, write_cards: bool, command: str) -> 
               f"{row['angle_rms_difference_deg']:.2f} deg", flush=True)
 
     try:
-        policy = resolve_policy(policy_arg)
+        policy = None if policy_arg is None else resolve_policy(policy_arg)
         rows = sim_table.sim_table(out, args.models, terrains, speeds, args.duration, policy,
                                    reuse=getattr(args, 'reuse', False), progress=report)
     except (ExoSimError, ExoControllerError) as err:
@@ -122,7 +134,8 @@ def _table(args, out: str, policy_arg: str, write_cards: bool, command: str) -> 
         return 2
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    doc = {'policy': policy_arg or 'models/human_policy', 'duration_s': args.duration,
+    doc = {'policy': ('each ECN\'s training human' if policy_arg is None
+                      else policy_arg or 'models/human_policy'), 'duration_s': args.duration,
            'actuation_delay_s': sim_table.ACTUATION_DELAY_S, 'rows': rows}
     (folder / 'sim_table.json').write_text(json.dumps(doc, indent=2) + '\n')
     (folder / 'sim_table.md').write_text(sim_table.markdown(rows))

@@ -48,3 +48,11 @@ def default_style_ranges() -> GaitStyleRanges | None:
 #: real walking, where the knee depends on the seed (three-seed ensembles 0.58 / 0.72 / 0.70 on
 #: the development sets): nine seeds average that out.
 ENSEMBLE_BY_TERRAIN = {'level': 9}
+
+#: Human policy of each terrain's shipped ECN (``exo-sim train-ecn-all``; other terrains: the
+#: committed ``models/human_policy``). The level network is trained with the reward-version-8
+#: fine-tune, which lands heel-first on level ground: its knee moments are the closest to the
+#: adult tables, and the level ECN trained with it transfers best (docs/validation.md, "Reward
+#: version 8"). It walks every level walk of the table but falls on some slopes, so the slope
+#: networks keep the committed human.
+POLICY_BY_TERRAIN = {'level': 'models/human_policy_pool/hcn_v8_21735232'}

@@ -50,7 +50,7 @@ def table_row(terrain: str, speed_mps: float, duration_s: float, s0: dict, t0: d
               t1: dict) -> dict:
     """One row from the summaries and timeseries of the walk without (0) and with (1) the ECN."""
     row = {'terrain': terrain, 'slope_deg': TERRAINS[terrain], 'speed_mps': speed_mps,
-           'duration_s': duration_s,
+           'duration_s': duration_s, 'policy': s0.get('policy'),
            'walked_s': {'none': s0['time_walked_s'], 'ecn': s1['time_walked_s']},
            'fell': {'none': s0['fell'], 'ecn': s1['fell']},
            'angle_rms_difference_deg': round(angle_difference_deg(t0, t1), 3)}
@@ -68,12 +68,43 @@ def table_row(terrain: str, speed_mps: float, duration_s: float, s0: dict, t0: d
     return row
 
 
+def training_policy_dir(training: dict) -> str:
+    """Return the folder of the human policy an ECN card's ``training`` names ('' = none named).
+
+    A relative ``models/...`` path that is not found from the working directory is looked up
+    in the repository (:func:`~exo_sim.core.walk.runner.default_policy_dir`).
+
+    :raises ConfigError: the folder's weights are not the ones the ECN was trained with.
+    """
+    from exo_controller.core.mlp_folder import file_sha256
+    from exo_sim.core.errors import ConfigError
+    from exo_sim.core.walk.runner import default_policy_dir
+    named = training.get('human_policy') or {}
+    path = named.get('path') or ''
+    if not path:
+        return ''
+    folder = Path(path)
+    if not folder.is_dir() and not folder.is_absolute() and folder.parts[0] == 'models':
+        folder = default_policy_dir(str(Path(*folder.parts[1:]))) or folder
+    want = named.get('sha256_policy_safetensors')
+    weights = folder / 'policy.safetensors'
+    if want and weights.is_file() and file_sha256(weights) != want:
+        raise ConfigError(f'{folder}: not the human policy the ECN was trained with (sha256 '
+                          f'{file_sha256(weights)[:12]}, the card names {want[:12]})')
+    return str(folder)
+
+
 def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, duration_s: float,
                     policy, *, reuse: bool = False) -> tuple[dict, dict, dict, dict]:
     """Walk (or, with ``reuse``, read the kept walk) without and with the terrain's ECN.
 
     Both walks use the foot model the ECN was trained with (its card's ``training.foot``;
-    none recorded = the policy's).
+    none recorded = the policy's) and, with ``policy`` None, the human it was trained with
+    (its card's ``training.human_policy.path``; none recorded = the committed one): an ECN
+    belongs to the human policy it was trained with (docs/ecn_training.md).
+
+    :param policy: the human policy (``exo_sim.core.walk.runner.resolve_policy``) of both
+        walks, or None (the ECN's own).
 
     :returns: (summary, timeseries) without the ECN, then with it.
     :raises ExoControllerError: the terrain's ECN cannot be loaded.
@@ -81,7 +112,7 @@ def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, dur
     import json
     from exo_controller.core.model_io import load_model
     from exo_sim.core.walk.files import read_timeseries, write_walk_files
-    from exo_sim.core.walk.runner import WalkConfig
+    from exo_sim.core.walk.runner import resolve_policy, WalkConfig
     from exo_sim.core.walk.walk import run_walk
     ecn_dir = str(models / f'ecn_{terrain}')
     folders = {ecn: out / terrain / f'{speed_mps:g}' / ('ecn' if ecn else 'none')
@@ -89,7 +120,10 @@ def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, dur
     to_walk = [ecn for ecn, folder in folders.items()
                if not (reuse and (folder / 'summary.json').is_file())]
     # kept walks need no model: its card is read only when something is walked
-    foot = (load_model(ecn_dir).card.get('training') or {}).get('foot') if to_walk else None
+    training = (load_model(ecn_dir).card.get('training') or {}) if to_walk else {}
+    foot = training.get('foot')
+    if to_walk and policy is None:
+        policy = resolve_policy(training_policy_dir(training))
     found = []
     for ecn, folder in folders.items():
         if ecn in to_walk:
@@ -106,7 +140,8 @@ def sim_table(out: str | Path, models: str | Path, terrains: list[str], speeds: 
               progress: Callable[[dict], None] | None = None) -> list[dict]:
     """Return one row per terrain x speed (walking each pair, see :func:`walk_pair_files`).
 
-    :param policy: the human policy (``exo_sim.core.walk.runner.resolve_policy``).
+    :param policy: the human policy (``exo_sim.core.walk.runner.resolve_policy``) of every
+        walk, or None (each ECN's own, :func:`walk_pair_files`).
     :param progress: called with each row as it is done.
     """
     rows = []
@@ -155,10 +190,12 @@ def write_cards(models: str | Path, doc: dict, command: str) -> list[str]:
         folder = Path(models) / f'ecn_{terrain}'
         m = load_model(folder)
         metrics = dict(m.card.get('metrics', {}))
+        rows = [r for r in doc['rows'] if r['terrain'] == terrain]
         metrics['in_simulation'] = {
-            'command': command, 'policy': doc['policy'], 'duration_s': doc['duration_s'],
+            'command': command, 'policy': rows[0].get('policy') or doc['policy'],
+            'duration_s': doc['duration_s'],
             'actuation_delay_s': doc['actuation_delay_s'],
-            'rows': [r for r in doc['rows'] if r['terrain'] == terrain]}
+            'rows': rows}
         save_model(folder, m.network, name=m.card['name'], terrain=m.card['terrain'],
                    training=m.card['training'], metrics=metrics,
                    max_torque_nm=m.card['max_torque_nm'],

@@ -3,8 +3,9 @@
 Every terrain is one :func:`~exo_sim.core.ecn.training.train_ecn` run with the default settings
 (the seeds of :data:`~exo_sim.core.ecn.method.ENSEMBLE_BY_TERRAIN`, else three, distilled into
 one network; the regularization of :mod:`exo_sim.core.ecn.method`)
-and one human policy (default :data:`MAIN_POLICY`, the committed ``models/human_policy``;
-``extra_policies`` adds gait styles, none by default). Terrain
+and one human policy per terrain (default :data:`~exo_sim.core.ecn.method.POLICY_BY_TERRAIN`,
+else :data:`MAIN_POLICY`, the committed ``models/human_policy``; a given ``policy`` serves every
+terrain; ``extra_policies`` adds gait styles, none by default). Terrain
 ``T`` writes ``<models>/ecn_T`` and logs into ``<runs>/T/`` (``train.log``, ``result.json``,
 ``iterations.jsonl``, ``checkpoints/``). The runs are seeded and single-threaded, so running
 several terrains at once gives the same weights.
@@ -23,12 +24,14 @@ TERRAIN_ORDER = ('level', 'incline_5', 'decline_5', 'incline_10', 'decline_10')
 MAIN_POLICY = 'models/human_policy'
 
 
-def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY,
+def terrain_jobs(models: str | Path, runs: str | Path, policy: str | None = None,
                  extra_policies: tuple[str, ...] = (),
                  terrains: tuple[str, ...] = TERRAIN_ORDER, workers: int = 1, **settings) -> list:
     """One grid job (:class:`~exo_sim.core.ecn.grid.EcnJob`) per terrain.
 
     The card of each records the equivalent ``exo-sim train-ecn`` command.
+    :param policy: human policy folder of every terrain; None = each terrain's shipped one
+        (:func:`terrain_policy`).
     :param workers: processes collecting the episodes within one run.
     :param settings: other :class:`~exo_sim.core.ecn.training.TrainEcnConfig` fields.
     :raises ConfigError: bad settings.
@@ -39,19 +42,26 @@ def terrain_jobs(models: str | Path, runs: str | Path, policy: str = MAIN_POLICY
     jobs = []
     for terrain in terrains:
         out, log = Path(models) / f'ecn_{terrain}', Path(runs) / terrain
-        argv = ['--terrain', terrain, '--policy', policy, '--out', str(out), '--log', str(log)]
+        human = policy or terrain_policy(terrain)
+        argv = ['--terrain', terrain, '--policy', human, '--out', str(out), '--log', str(log)]
         for extra in extra_policies:
             argv += ['--extra-policy', extra]
         ensemble = method.ENSEMBLE_BY_TERRAIN.get(terrain, TrainEcnConfig.ensemble)
         if terrain in method.ENSEMBLE_BY_TERRAIN:
             argv += ['--ensemble', str(ensemble)]
-        cfg = TrainEcnConfig(terrain=terrain, out_dir=str(out), log_dir=str(log), policy=policy,
+        cfg = TrainEcnConfig(terrain=terrain, out_dir=str(out), log_dir=str(log), policy=human,
                              extra_policies=tuple(extra_policies), workers=workers,
                              ensemble=ensemble,
                              command='exo-sim train-ecn ' + ' '.join(shlex.quote(a)
                                                                      for a in argv))
         jobs.append(EcnJob(run_dir=str(log), config=replace(cfg, **settings)))
     return jobs
+
+
+def terrain_policy(terrain: str) -> str:
+    """Return the human policy folder the shipped ECN of ``terrain`` is trained with."""
+    from exo_sim.core.ecn import method
+    return method.POLICY_BY_TERRAIN.get(terrain, MAIN_POLICY)
 
 
 def train_terrains(jobs: list, *, parallel: int = 1,
