@@ -1,7 +1,8 @@
 """In-simulation effect of the ECNs: walks with vs without each terrain's ECN.
 
 For every terrain and speed one walk without and one with ``<models>/ecn_<terrain>`` (median
-body, 25 ms actuation delay, seed 0, speed loop on: the ``exo-sim walk`` defaults), each written
+body, 25 ms actuation delay, seed 0, speed loop on: the ``exo-sim walk`` defaults; the human
+the ECN was trained with unless one policy is given), each written
 as ``<out>/<terrain>/<speed>/{none,ecn}/`` (:mod:`exo_sim.core.walk.files`). Per joint (hip,
 knee; both legs), after the first second: RMS and peak biological moment (N*m), positive
 biological joint work (J per leg: sum of max(tau_bio * omega, 0) * 10 ms), the exo RMS torque;
