@@ -38,7 +38,7 @@ versions before 7 give the heel term weight 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from types import MappingProxyType
 from typing import Mapping
@@ -145,6 +145,10 @@ def heel_first_score(leg_phase: tuple[float, float], heel_z_m: tuple[float, floa
 _INSTANT_SPEED = {'speed_from_stride_average': False, 'speed_sharpness': 4.0, 'uphill_lean': 0.0}
 _STRIDE_SPEED = {'speed_from_stride_average': True, 'speed_sharpness': 25.0, 'uphill_lean': 0.5}
 
+_VERSION_7 = RewardSpec(
+    7, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10), **_STRIDE_SPEED,
+    moment_sharpness=4.0, moment_max_slope_deg=5.0)
+
 #: Every reward version, by number.
 REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec for spec in (
     RewardSpec(1, _weights(pose=0.40, contact=0.15, effort=0.05, moment=0.0), **_INSTANT_SPEED),
@@ -155,11 +159,8 @@ REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec
                moment_max_slope_deg=5.0),
     RewardSpec(6, _weights(pose=0.30, contact=0.10, effort=0.05, moment=0.15), **_STRIDE_SPEED,
                moment_sharpness=4.0, moment_max_slope_deg=5.0),
-    RewardSpec(7, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10),
-               **_STRIDE_SPEED, moment_sharpness=4.0, moment_max_slope_deg=5.0),
-    RewardSpec(8, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10),
-               **_STRIDE_SPEED, moment_sharpness=4.0, moment_max_slope_deg=5.0,
-               heel_max_slope_deg=5.0),
+    _VERSION_7,
+    replace(_VERSION_7, version=8, heel_max_slope_deg=5.0),
 )})
 
 
