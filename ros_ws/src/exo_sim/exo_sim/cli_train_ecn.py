@@ -130,13 +130,13 @@ def run(args) -> int:
                 dict(iterations=args.iterations, episodes=args.episodes,
                      episode_s=args.episode_s, fit_steps=args.fit_steps,
                      distill_episodes=args.distill_episodes, distill_steps=args.distill_steps))
-        size['distill_input_noise'] = args.distill_input_noise
         cfg = TrainEcnConfig(terrain=terrains[0], out_dir=args.out, log_dir=args.log,
                              policy=args.policy, extra_policies=tuple(args.extra_policy),
                              seed=args.seed, ensemble=args.ensemble,
                              hip_offset_range_rad=(lo, hi), mirror=not args.no_mirror,
                              target_lowpass_hz=args.target_lowpass_hz or None,
                              input_noise=args.input_noise,
+                             distill_input_noise=args.distill_input_noise,
                              style_ranges=method.style_ranges(args.gait_styles),
                              foot=args.foot,
                              command=command, workers=workers,

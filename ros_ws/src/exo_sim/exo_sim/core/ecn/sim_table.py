@@ -89,9 +89,10 @@ def training_policy_dir(training: dict) -> str:
         folder = default_policy_dir(str(Path(*folder.parts[1:]))) or folder
     want = named.get('sha256_policy_safetensors')
     weights = folder / 'policy.safetensors'
-    if want and weights.is_file() and file_sha256(weights) != want:
+    got = file_sha256(weights) if want and weights.is_file() else want
+    if got != want:
         raise ConfigError(f'{folder}: not the human policy the ECN was trained with (sha256 '
-                          f'{file_sha256(weights)[:12]}, the card names {want[:12]})')
+                          f'{got[:12]}, the card names {want[:12]})')
     return str(folder)
 
 

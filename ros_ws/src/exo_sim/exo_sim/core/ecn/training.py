@@ -146,13 +146,10 @@ class TrainEcnConfig:
                               f'rate\'s Nyquist), got {self.target_lowpass_hz}')
         if self.foot is not None:
             ModelOptions(foot=self.foot)  # a foot model that exists
-        if not (math.isfinite(self.input_noise) and 0.0 <= self.input_noise <= 2.0):
-            raise ConfigError(f'input_noise must lie in [0, 2], got {self.input_noise}')
-        student_noise = self.distill_input_noise
-        if student_noise is not None and not (math.isfinite(student_noise)
-                                              and 0.0 <= student_noise <= 2.0):
-            raise ConfigError('distill_input_noise must lie in [0, 2], got '
-                              f'{self.distill_input_noise}')
+        for name, noise in (('input_noise', self.input_noise),
+                            ('distill_input_noise', self.student_input_noise)):
+            if not (math.isfinite(noise) and 0.0 <= noise <= 2.0):
+                raise ConfigError(f'{name} must lie in [0, 2], got {noise}')
         if self.distill_episodes < 0 or self.distill_steps < 1:
             raise ConfigError('distill_episodes must be >= 0 and distill_steps >= 1, got '
                               f'{self.distill_episodes}, {self.distill_steps}')
@@ -160,6 +157,11 @@ class TrainEcnConfig:
             raise ConfigError('ensemble must be >= 1, and 1 without distillation (an ensemble '
                               f'ships as its distilled student), got ensemble {self.ensemble}, '
                               f'distill_episodes {self.distill_episodes}')
+
+    @property
+    def student_input_noise(self) -> float:
+        """Return the student fit's input noise: ``distill_input_noise``, else ``input_noise``."""
+        return self.input_noise if self.distill_input_noise is None else self.distill_input_noise
 
     def distill_config(self) -> DistillConfig | None:
         """Return the distillation settings; None when ``distill_episodes`` is 0."""
@@ -169,8 +171,7 @@ class TrainEcnConfig:
                              steps=self.distill_steps, batch_size=self.batch_size,
                              learning_rate=self.learning_rate, seed=self.seed,
                              mirror=self.mirror, hip_offset_range_rad=self.hip_offset_range_rad,
-                             input_noise=(self.input_noise if self.distill_input_noise is None
-                                          else self.distill_input_noise),
+                             input_noise=self.student_input_noise,
                              style_ranges=self.style_ranges, foot=self.foot)
 
 
