@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -202,19 +203,52 @@ class Nodes:
         return EcnController(load_model(self.model_dir).numpy_net, ControllerConfig())
 
 
+def _start_node(tmp, env, ns, model_dir, attempt=0):
+    """Start the ``/<ns>`` ecn_node of the fault cases (``attempt`` > 0: a restart)."""
+    params = {'model': str(model_dir), 'watchdog_s': WATCHDOG_S}
+    if ns == 'msg':
+        params.update(trigger='message', sensor_qos='reliable')
+    else:
+        params.update(trigger='timer', rate_hz=100.0)
+    suffix = f'.{attempt}' if attempt else ''
+    return NodeProcess('exo_controller', 'ecn_node', env=env, log_path=tmp / f'{ns}{suffix}.log',
+                       params=params, extra_args=['-r', f'__ns:=/{ns}'])
+
+
+def _handshake(probe, ns, node, stamps, timeout_s=30.0) -> None:
+    """Wait until ``/<ns>`` answers a Schwartz stream with a non-zero command.
+
+    :raises TimeoutError: naming what the probe received and the node's state and last output,
+        so a failure in CI can be told apart (no link, zeros only, node gone).
+    """
+    _, angle, velocity = schwartz_kinematics(0.5)
+    first = len(probe.replies[ns])
+
+    def answered():
+        mark = len(probe.replies[ns])
+        base = stamps.base()  # each try restarts the node's history
+        probe.send(ns, [base + k * PERIOD_NS for k in range(len(angle))], JOINT_NAMES,
+                   angle, velocity)
+        probe.spin(0.1)
+        return any(np.any(r.effort) for r in probe.replies[ns][mark:])
+    try:
+        wait_until(answered, timeout_s, what=f'a non-zero command from /{ns}')
+    except TimeoutError as exc:
+        got = probe.replies[ns][first:]
+        nonzero = sum(bool(np.any(r.effort)) for r in got)
+        raise TimeoutError(
+            f'{exc}: {len(got)} commands received ({nonzero} non-zero), subscribers of '
+            f'/{ns}/joint_states {probe.node.count_subscribers(f"/{ns}/joint_states")}, '
+            f'node exit code {node.returncode}; its last output:\n'
+            f'{node.output()[-2000:]}') from None
+
+
 @pytest.fixture(scope='module')
 def nodes(tmp_path_factory, lease, bad_model_runs):
     tmp = tmp_path_factory.mktemp('faults')
     model_dir = save_test_model(tmp / 'models' / 'ecn_test')
     env = ros_env(lease.domain_id)
-    msg = NodeProcess('exo_controller', 'ecn_node', env=env, log_path=tmp / 'msg.log',
-                      params={'model': str(model_dir), 'trigger': 'message',
-                              'sensor_qos': 'reliable', 'watchdog_s': WATCHDOG_S},
-                      extra_args=['-r', '__ns:=/msg'])
-    timer = NodeProcess('exo_controller', 'ecn_node', env=env, log_path=tmp / 'timer.log',
-                        params={'model': str(model_dir), 'trigger': 'timer', 'rate_hz': 100.0,
-                                'watchdog_s': WATCHDOG_S},
-                        extra_args=['-r', '__ns:=/timer'])
+    started = {ns: _start_node(tmp, env, ns, model_dir) for ns in ('msg', 'timer')}
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init(domain_id=lease.domain_id)
     probe = Probe(('msg', 'timer'))
@@ -225,23 +259,22 @@ def nodes(tmp_path_factory, lease, bad_model_runs):
                                           f'/{ns}/exo/torque_command') >= 1),
                        60, spin=lambda: probe.spin(0.02), what=f'/{ns}/ecn_node')
         stamps = Stamps()
-        _, angle, velocity = schwartz_kinematics(0.5)
         for ns in ('msg', 'timer'):  # handshake: a non-zero command proves both links
-            base = stamps.base()
-
-            def answered(ns=ns, base=base):
-                mark = len(probe.replies[ns])
-                probe.send(ns, [base + k * PERIOD_NS for k in range(len(angle))], JOINT_NAMES,
-                           angle, velocity)
-                probe.spin(0.1)
-                return any(np.any(r.effort) for r in probe.replies[ns][mark:])
-            wait_until(answered, 30, what=f'a non-zero command from /{ns}')
+            try:
+                _handshake(probe, ns, started[ns], stamps)
+            except TimeoutError as exc:
+                # seen once in CI (cause not found): these tests check the node's fault
+                # behaviour, not its start-up, so it is restarted once with the reason on stderr
+                print(f'test_faults: restarting /{ns}/ecn_node after {exc}', file=sys.stderr)
+                started[ns].stop(signal.SIGINT)
+                started[ns] = _start_node(tmp, env, ns, model_dir, attempt=1)
+                _handshake(probe, ns, started[ns], stamps, timeout_s=60.0)
         probe.spin(0.3)
-        yield Nodes(probe, msg, timer, model_dir, stamps)
+        yield Nodes(probe, started['msg'], started['timer'], model_dir, stamps)
     finally:
         probe.close()
         rclpy.try_shutdown()
-        for node in (msg, timer):
+        for node in started.values():
             node.stop(signal.SIGINT)
 
 
