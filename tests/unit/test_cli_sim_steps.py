@@ -50,6 +50,48 @@ def test_ecn_sim_table_walks_reuses_and_writes_cards(tmp_path, untrained_models_
     assert 'level 1.2 m/s: RMS bio hip' in capsys.readouterr().out
 
 
+def test_reuse_walks_again_what_changed(tmp_path, untrained_models_dir):
+    from exo_controller.core.ecn_torch import make_network
+    from exo_controller.core.model_io import load_model, save_model
+    from exo_sim.core.ecn.sim_table import kept_walk_matches
+    models = tmp_path / 'models'
+    shutil.copytree(untrained_models_dir / 'ecn_level', models / 'ecn_level')
+    out = tmp_path / 'sim'
+    argv = ['ecn-sim-table', '--models', str(models), '--terrains', 'level', '--speeds', '1.2',
+            '--duration', '1.5', '--out', str(out), '--reuse']
+    assert main(argv) == 0  # nothing kept yet: both walked
+    walks = {side: out / 'level' / '1.2' / side / 'summary.json' for side in ('none', 'ecn')}
+    first = {side: path.read_text() for side, path in walks.items()}
+    summary = json.loads(first['ecn'])
+    assert summary['ecn']['weights_sha256'] == load_model(models / 'ecn_level').card[
+        'weights_sha256'] and summary['policy_weights_sha256']
+    for side in walks:  # mark the kept walks: a walk again rewrites its summary
+        walks[side].write_text(json.dumps(dict(json.loads(first[side]), marker=True)))
+    assert main(argv) == 0
+    assert all('marker' in json.loads(path.read_text()) for path in walks.values())
+    # another network under the same name: its walk is walked again, the walk without is kept
+    m = load_model(models / 'ecn_level')
+    save_model(models / 'ecn_level', make_network(5), name=m.card['name'],
+               terrain=m.card['terrain'], training=m.card['training'], metrics={},
+               max_torque_nm=m.card['max_torque_nm'], default_delay_s=m.card['default_delay_s'])
+    assert main(argv) == 0
+    assert 'marker' in json.loads(walks['none'].read_text())
+    again = json.loads(walks['ecn'].read_text())
+    assert 'marker' not in again and again['ecn']['weights_sha256'] != summary['ecn'][
+        'weights_sha256']
+    # a summary of another duration, or one written before the digests were recorded
+    expected = {'duration_s': 1.5, 'commanded_speed_mps': 1.2, 'slope_deg': 0.0,
+                'actuation_delay_s': 0.025, 'foot': None,
+                'policy_weights_sha256': again['policy_weights_sha256'],
+                'ecn_weights_sha256': again['ecn']['weights_sha256']}
+    assert kept_walk_matches(again, expected)
+    assert not kept_walk_matches(again, dict(expected, duration_s=30.0))
+    assert not kept_walk_matches(again, dict(expected, foot='toes'))
+    old = {k: v for k, v in again.items() if k != 'policy_weights_sha256'}
+    assert not kept_walk_matches(old, expected)
+    assert not kept_walk_matches(dict(again, ecn={'name': 'ecn_level'}), expected)
+
+
 def test_the_sim_table_walks_each_ecn_with_the_human_its_card_names(tmp_path, monkeypatch,
                                                                     untrained_models_dir):
     from exo_controller.core.model_io import load_model, save_model

@@ -49,7 +49,10 @@ def add_parsers(sub) -> None:
     p.add_argument('--terrains', default=','.join(TERRAINS),
                    help='comma-separated (default: %(default)s)')
     p.add_argument('--out', default='out/ecn_sim', help='output folder (default: %(default)s)')
-    p.add_argument('--reuse', action='store_true', help='reuse walks already in --out')
+    p.add_argument('--reuse', action='store_true',
+                   help='reuse walks already in --out that are the same walk (duration, '
+                   'speed, slope, delay, foot, human policy and ECN weights); others are '
+                   'walked again')
     p.add_argument('--write-cards', action='store_true',
                    help='store the rows in models/ecn_<terrain>/model_card.json')
     p.set_defaults(func=run_sim_table)

@@ -8,7 +8,9 @@ knee; both legs), after the first second: RMS and peak biological moment (N*m), 
 biological joint work (J per leg: sum of max(tau_bio * omega, 0) * 10 ms), the exo RMS torque;
 and the gait change between the two walks (RMS of the hip / knee angle difference, deg, over
 the samples both walked). The statistics are computed from the written timeseries, so a table
-rebuilt from kept walks (``reuse``) is the same.
+rebuilt from kept walks (``reuse``) is the same. A kept walk is reused only when its
+``summary.json`` records the same walk: duration, speed, slope, actuation delay, foot, the
+human policy's and the ECN's weights (sha256); any other kept walk is walked again.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ TERRAINS = {'level': 0.0, 'incline_5': 5.0, 'incline_10': 10.0, 'decline_5': -5.
 WARMUP_S = 1.0
 DT_S = 0.01
 ACTUATION_DELAY_S = 0.025
+#: A field a kept summary lacks (never equal to a value expected of it).
+_MISSING = object()
 
 
 def joint_stats(ts: dict[str, np.ndarray], joint: str) -> dict[str, float]:
@@ -96,6 +100,21 @@ def training_policy_dir(training: dict) -> str:
     return str(folder)
 
 
+def kept_walk_matches(summary: dict, expected: dict) -> bool:
+    """Return whether a kept walk's ``summary.json`` records the walk ``expected`` describes.
+
+    :param expected: ``duration_s``, ``commanded_speed_mps``, ``slope_deg``,
+        ``actuation_delay_s``, ``policy_weights_sha256``, ``ecn_weights_sha256`` (None = no
+        ECN) and ``foot`` (None = the policy's, not compared). A summary written before these
+        were recorded does not match.
+    """
+    ecn = summary.get('ecn')
+    recorded = {k: summary.get(k, _MISSING) for k in expected}
+    recorded['ecn_weights_sha256'] = ecn.get('weights_sha256', _MISSING) if ecn else None
+    return all(recorded[k] == v for k, v in expected.items()
+               if not (k == 'foot' and v is None))
+
+
 def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, duration_s: float,
                     policy, *, reuse: bool = False) -> tuple[dict, dict, dict, dict]:
     """Walk (or, with ``reuse``, read the kept walk) without and with the terrain's ECN.
@@ -103,7 +122,8 @@ def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, dur
     Both walks use the foot model the ECN was trained with (its card's ``training.foot``;
     none recorded = the policy's) and, with ``policy`` None, the human it was trained with
     (its card's ``training.human_policy.path``; none recorded = the committed one): an ECN
-    belongs to the human policy it was trained with (docs/ecn_training.md).
+    belongs to the human policy it was trained with (docs/ecn_training.md). With ``reuse`` a
+    kept walk is read only if it is the same walk (:func:`kept_walk_matches`).
 
     :param policy: the human policy (``exo_sim.core.walk.runner.resolve_policy``) of both
         walks, or None (the ECN's own).
@@ -117,23 +137,26 @@ def walk_pair_files(out: Path, models: Path, terrain: str, speed_mps: float, dur
     from exo_sim.core.walk.runner import resolve_policy, WalkConfig
     from exo_sim.core.walk.walk import run_walk
     ecn_dir = str(models / f'ecn_{terrain}')
-    folders = {ecn: out / terrain / f'{speed_mps:g}' / ('ecn' if ecn else 'none')
-               for ecn in (None, ecn_dir)}
-    to_walk = [ecn for ecn, folder in folders.items()
-               if not (reuse and (folder / 'summary.json').is_file())]
-    # kept walks need no model: its card is read only when something is walked
-    training = (load_model(ecn_dir).card.get('training') or {}) if to_walk else {}
+    card = load_model(ecn_dir).card
+    training = card.get('training') or {}
     foot = training.get('foot')
-    if to_walk and policy is None:
+    if policy is None:
         policy = resolve_policy(training_policy_dir(training))
+    expected = {'duration_s': duration_s, 'commanded_speed_mps': speed_mps,
+                'slope_deg': TERRAINS[terrain], 'actuation_delay_s': ACTUATION_DELAY_S,
+                'foot': foot, 'policy_weights_sha256': (
+                    policy.card.get('weights_sha256') if policy is not None else None)}
     found = []
-    for ecn, folder in folders.items():
-        if ecn in to_walk:
+    for ecn in (None, ecn_dir):
+        folder = out / terrain / f'{speed_mps:g}' / ('ecn' if ecn else 'none')
+        kept = folder / 'summary.json'
+        want = dict(expected, ecn_weights_sha256=card.get('weights_sha256') if ecn else None)
+        if not (reuse and kept.is_file() and kept_walk_matches(json.loads(kept.read_text()),
+                                                               want)):
             config = WalkConfig(speed_mps=speed_mps, slope_deg=TERRAINS[terrain],
                                 actuation_delay_s=ACTUATION_DELAY_S, foot=foot)
             write_walk_files(folder, run_walk(config, duration_s, policy=policy, ecn=ecn))
-        found += [json.loads((folder / 'summary.json').read_text()),
-                  read_timeseries(folder / 'timeseries.csv')]
+        found += [json.loads(kept.read_text()), read_timeseries(folder / 'timeseries.csv')]
     return found[0], found[1], found[2], found[3]
 
 

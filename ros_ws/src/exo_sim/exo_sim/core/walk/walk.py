@@ -49,14 +49,16 @@ def drive_walk(runner: SimRunner, duration_s: float, *, ecn: str | None = None,
     With ``ecn`` (model name or folder) the real controller core runs in message mode on the
     runner's sensed hip/knee angles and velocities every control step and its command goes to
     the runner (through the actuation delay). Used by :func:`run_walk` and the muscle walk.
-    :returns: (step records, wall time s, {'name', 'path'} of the ECN or None).
+    :returns: (step records, wall time s, {'name', 'path', 'weights_sha256'} of the ECN or
+        None).
     """
     ctrl = None
     ecn_info = None
     if ecn is not None:
         from exo_controller.core.controller import JointSample
         ctrl, loaded = make_ecn_controller(ecn)
-        ecn_info = {'name': loaded.name, 'path': str(loaded.path)}
+        ecn_info = {'name': loaded.name, 'path': str(loaded.path),
+                    'weights_sha256': loaded.card.get('weights_sha256')}
     n_steps = int(round(duration_s / runner.config.control_dt_s))
     records: list[StepRecord] = []
     t0 = time.perf_counter()
@@ -118,6 +120,8 @@ def walk_summary(runner: SimRunner, records: list[StepRecord], wall_s: float, *,
                'speed_input_mean_mps': (round(float(np.mean(inputs)), 4) if inputs
                                         else config.speed_mps),
                'policy': (policy.card.get('path') if policy is not None else None),
+               'policy_weights_sha256': (policy.card.get('weights_sha256')
+                                         if policy is not None else None),
                # the torque-driven planar human; a muscle model's extra overrides these
                'human_model': 'planar', 'muscle_count': 0,
                'foot': _foot(runner),
