@@ -71,6 +71,10 @@ def test_the_versions_differ_where_their_specs_do(reference):
     assert np.any(reference['v8/level/terms'][:, heel] < 1.0)
     assert reward_spec(8).heel_scored(5.0) and not reward_spec(8).heel_scored(-10.0)
     assert reward_spec(7).heel_scored(10.0)
+    spec_8, spec_9 = reward_spec(8), reward_spec(9)
+    assert (spec_9.weight('grf'), spec_9.weight('velocity'), spec_9.weight('pose')) == (
+        0.15, 0.0, 0.20)
+    assert dataclasses.replace(spec_9, version=8, weights=spec_8.weights) == spec_8
 
 
 def test_specs_are_frozen_and_the_table_is_read_only():
@@ -99,8 +103,8 @@ def test_bad_specs_and_versions_are_refused_with_what_was_found():
     with pytest.raises(ConfigError, match='>= 0'):
         dataclasses.replace(good, weights=(('pose', -0.1), ('velocity', 0.45))
                             + good.weights[2:])
-    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7, 8\], got 9'):
-        reward_spec(9)
+    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7, 8, 9\], got 10'):
+        reward_spec(10)
     with pytest.raises(ConfigError, match='reward_version'):
         ExoWalkEnv(reward_version=0)
     assert isinstance(good, RewardSpec)
@@ -130,3 +134,21 @@ def test_the_heel_term_counts_only_in_version_7():
     terms['heel'] = 1.0
     assert reward_spec(6).total(terms) == 0.0
     assert reward_spec(7).total(terms) == pytest.approx(0.10)
+
+
+def test_version_9_weighs_the_same_terms_as_version_8_otherwise():
+    # the same actions give the same terms; only their sum differs (landing load 0.15)
+    envs = [ExoWalkEnv(reward_version=v, max_episode_steps=30) for v in (8, 9)]
+    for env in envs:
+        env.reset(seed=5, options={'speed_mps': 1.3, 'slope_deg': 0.0})
+    rng = np.random.default_rng(9)
+    differ = 0
+    for _ in range(30):
+        action = rng.uniform(-1.0, 1.0, 6)
+        (_, r8, fell8, _, i8), (_, r9, fell9, _, i9) = (env.step(action) for env in envs)
+        assert i8['reward_terms'] == i9['reward_terms'] and fell8 == fell9
+        assert r9 == reward_spec(9).total(i9['reward_terms'])
+        differ += r8 != r9
+        if fell8:
+            break
+    assert differ > 0

@@ -32,8 +32,10 @@ slopes steeper than 5 deg; version 6 has version 3's weights, version 5's slope 
 sharper moment term (k_m = 4; at a typical 0.3 N*m/kg error per joint version 3's term is still
 0.70); version 7 is version 6 with the heel term 0.10 (pose 0.25, contact 0.05); version 8 is
 version 7 with the heel term held at 1 on slopes steeper than 5 deg, like the moment term (a
-heel-first landing on every slope made version 7's policy fall on 10 deg inclines). The
-versions before 7 give the heel term weight 0.
+heel-first landing on every slope made version 7's policy fall on 10 deg inclines); version 9
+is version 8 with the grf term 0.15 (pose 0.20, velocity 0): version 8's heel landing peaks at
+2.8 body weights (the committed policy's toe landing 1.8), and the hip extension moment that
+follows is twice the committed policy's. The versions before 7 give the heel term weight 0.
 """
 
 from __future__ import annotations
@@ -114,10 +116,11 @@ class RewardSpec:
 
 
 def _weights(pose: float, contact: float, effort: float, moment: float,
-             heel: float = 0.0) -> tuple[tuple[str, float], ...]:
-    """Weights of the versions, which share velocity 0.05, speed 0.20, upright 0.10, grf 0.05."""
-    return (('pose', pose), ('velocity', 0.05), ('speed', 0.20), ('upright', 0.10),
-            ('contact', contact), ('grf', 0.05), ('effort', effort), ('moment', moment),
+             heel: float = 0.0, grf: float = 0.05, velocity: float = 0.05
+             ) -> tuple[tuple[str, float], ...]:
+    """Return version weights: speed 0.20, upright 0.10; velocity, grf 0.05 unless given."""
+    return (('pose', pose), ('velocity', velocity), ('speed', 0.20), ('upright', 0.10),
+            ('contact', contact), ('grf', grf), ('effort', effort), ('moment', moment),
             ('heel', heel))
 
 
@@ -148,6 +151,7 @@ _STRIDE_SPEED = {'speed_from_stride_average': True, 'speed_sharpness': 25.0, 'up
 _VERSION_7 = RewardSpec(
     7, _weights(pose=0.25, contact=0.05, effort=0.05, moment=0.15, heel=0.10), **_STRIDE_SPEED,
     moment_sharpness=4.0, moment_max_slope_deg=5.0)
+_VERSION_8 = replace(_VERSION_7, version=8, heel_max_slope_deg=5.0)
 
 #: Every reward version, by number.
 REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec for spec in (
@@ -160,7 +164,9 @@ REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec
     RewardSpec(6, _weights(pose=0.30, contact=0.10, effort=0.05, moment=0.15), **_STRIDE_SPEED,
                moment_sharpness=4.0, moment_max_slope_deg=5.0),
     _VERSION_7,
-    replace(_VERSION_7, version=8, heel_max_slope_deg=5.0),
+    _VERSION_8,
+    replace(_VERSION_8, version=9, weights=_weights(
+        pose=0.20, velocity=0.0, contact=0.05, grf=0.15, effort=0.05, moment=0.15, heel=0.10)),
 )})
 
 
