@@ -16,7 +16,7 @@ from exo_sim.core.walk.walk import run_walk
 
 REQUIRED = {'fell', 'time_walked_s', 'commanded_speed_mps', 'mean_speed_mps', 'slope_deg',
             'body_mass_kg', 'body_height_m', 'pelvis_assist_force_max_n', 'real_time_factor',
-            'moments', 'profiles'}
+            'moments', 'profiles', 'grf_peak_bw'}
 
 
 @pytest.fixture
@@ -62,6 +62,7 @@ def test_committed_policy_walks_level_without_falling():
     assert not s['fell'], s['time_walked_s']
     assert s['time_walked_s'] == pytest.approx(5.0)
     assert s['mean_speed_mps'] > 0.5
+    assert 1.0 < s['grf_peak_bw'] < 2.5  # body weights; 1.81 at 1.2 m/s over 20 s
     assert s['strides'] >= 2 and len(s['profiles']['hip_r_angle_rad']) == 51
     assert np.isfinite(s['profiles']['knee_r_bio_moment_nm_kg']).all()
     assert Path(policy.card['path']).name == 'human_policy'

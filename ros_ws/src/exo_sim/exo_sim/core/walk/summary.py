@@ -6,7 +6,9 @@ body_mass_kg, body_height_m, pelvis_assist_force_max_n, real_time_factor, moment
 (phase-normalized means over strides, 51 points 0..100 % of the right-leg gait cycle: angles
 rad, biological moments N*m/kg, flexion-positive), plus strides, reference_correlation
 (Pearson r of the right hip/knee biological moment profile against the Schwartz 2008 reference
-moments at the commanded speed) and speed_error_fraction.
+moments at the commanded speed), speed_error_fraction and grf_peak_bw (the largest normal
+ground force under either foot, control-step means, in body weights: adults load a leg with
+about 1.1-1.3 at loading response).
 
 Statistics skip the first ``WARMUP_S`` seconds (start transient) when the walk is longer than
 twice that. Strides: right heel strikes = rising edges of the right normal force above
@@ -20,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from exo_sim.core.sim.model_builder import LEG_JOINTS
+from exo_sim.core.sim.model_builder import GRAVITY_MPS2, LEG_JOINTS
 from exo_sim.core.sim.reference import ReferenceGait
 from exo_sim.core.walk.runner import StepRecord
 
@@ -80,7 +82,7 @@ def build_summary(records: Sequence[StepRecord], *, commanded_speed_mps: float,
         'fell': fell, 'time_walked_s': round(float(time_walked), 3),
         'commanded_speed_mps': commanded_speed_mps, 'mean_speed_mps': 0.0,
         'slope_deg': slope_deg, 'body_mass_kg': body_mass_kg, 'body_height_m': body_height_m,
-        'pelvis_assist_force_max_n': 0.0,
+        'pelvis_assist_force_max_n': 0.0, 'grf_peak_bw': 0.0,
         'real_time_factor': round(time_walked / wall_time_s, 2) if wall_time_s > 0 else None,
         'moments': {k: {'bio_rms_nm': 0.0, 'bio_peak_nm': 0.0, 'exo_rms_nm': 0.0}
                     for k in SUMMARY_JOINTS},
@@ -102,6 +104,8 @@ def build_summary(records: Sequence[StepRecord], *, commanded_speed_mps: float,
     summary['speed_error_fraction'] = round(
         abs(summary['mean_speed_mps'] - commanded_speed_mps) / commanded_speed_mps, 4)
     summary['pelvis_assist_force_max_n'] = float(max(r.assist_force_n for r in records))
+    grf = np.array([r.grf_n for r in records])
+    summary['grf_peak_bw'] = round(float(np.max(grf[keep])) / (body_mass_kg * GRAVITY_MPS2), 3)
     bio = np.array([r.bio_nm for r in records])
     exo = np.array([r.exo_nm for r in records])
     ang = np.array([r.angle_rad for r in records])
