@@ -103,8 +103,8 @@ def test_bad_specs_and_versions_are_refused_with_what_was_found():
     with pytest.raises(ConfigError, match='>= 0'):
         dataclasses.replace(good, weights=(('pose', -0.1), ('velocity', 0.45))
                             + good.weights[2:])
-    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7, 8, 9\], got 10'):
-        reward_spec(10)
+    with pytest.raises(ConfigError, match=r'one of \[1, 2, 3, 4, 5, 6, 7, 8, 9, 10\], got 11'):
+        reward_spec(11)
     with pytest.raises(ConfigError, match='reward_version'):
         ExoWalkEnv(reward_version=0)
     assert isinstance(good, RewardSpec)
@@ -152,3 +152,16 @@ def test_version_9_weighs_the_same_terms_as_version_8_otherwise():
         if fell8:
             break
     assert differ > 0
+
+
+def test_version_10_grf_term_keeps_a_slope_where_the_landings_are():
+    # k_g = 4 is flat above about 2.3 body weights; version 10's 0.5 still falls at 3-4
+    spec_8, spec_10 = reward_spec(8), reward_spec(10)
+    assert spec_8.grf_sharpness == 4.0 and spec_10.grf_sharpness == 0.5
+    assert (spec_10.weight('grf'), spec_10.weight('pose'), spec_10.weight('velocity')) == (
+        0.10, 0.20, 0.05)
+
+    def grf_term(spec, bw):
+        return np.exp(-spec.grf_sharpness * max(0.0, bw - 1.3) ** 2)
+    assert grf_term(spec_8, 3.0) < 1e-4 and grf_term(spec_8, 4.0) < 1e-4
+    assert grf_term(spec_10, 2.0) > grf_term(spec_10, 3.0) > grf_term(spec_10, 4.0) > 0.02

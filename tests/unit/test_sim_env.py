@@ -116,7 +116,7 @@ def test_reward_versions_speed_term_uses_the_stride_average():
     for spec in REWARD_VERSIONS.values():
         assert sum(w for _, w in spec.weights) == pytest.approx(1.0)
     with pytest.raises(ConfigError, match='reward_version'):
-        ExoWalkEnv(reward_version=9)
+        ExoWalkEnv(reward_version=99)
 
 
 def test_uphill_trunk_reference_leans_forward():

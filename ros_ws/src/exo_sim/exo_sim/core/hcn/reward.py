@@ -10,7 +10,8 @@ current phase, v_cmd the episode's commanded speed, tau_bio the biological joint
 - upright: ``exp(-10 * (pitch - pitch_ref)^2)``, ``pitch_ref = uphill_lean * max(slope, 0)``
   rad;
 - contact: the fraction of the two feet whose contact state equals the reference stance/swing;
-- grf: ``exp(-4 * max(0, GRF_total / body weight - 1.3)^2)`` if any foot carries load, else 0;
+- grf: ``exp(-k_g * max(0, GRF_total / body weight - 1.3)^2)`` if any foot carries load, else 0
+  (k_g = 4 but in version 10: 0.5);
 - effort: ``exp(-0.05 * sum (tau_bio / mass)^2)``;
 - moment: ``exp(-k_m * sum over hips, knees (tau_bio / mass - M_ref(phase))^2)`` (N*m/kg),
   held at 1 where |slope| exceeds ``moment_max_slope_deg`` (the reference moments are
@@ -35,7 +36,12 @@ version 7 with the heel term held at 1 on slopes steeper than 5 deg, like the mo
 heel-first landing on every slope made version 7's policy fall on 10 deg inclines); version 9
 is version 8 with the grf term 0.15 (pose 0.20, velocity 0): version 8's heel landing peaks at
 2.8 body weights (the committed policy's toe landing 1.8), and the hip extension moment that
-follows is twice the committed policy's. The versions before 7 give the heel term weight 0.
+follows is twice the committed policy's. Measured, not adopted: with k_g = 4 the term is flat
+(about 0) above 2.3 body weights, so the weight alone could not lower the landing and the
+policy, with less pose imitation, landed harder (docs/validation.md). Version 10 is version 8
+with the grf term 0.10 (pose 0.20) and k_g = 0.5: 0.78 at 2, 0.24 at 3 and 0.04 at 4 body
+weights, so a softer landing pays over the whole range the policies land in. The versions
+before 7 give the heel term weight 0.
 """
 
 from __future__ import annotations
@@ -70,6 +76,7 @@ class RewardSpec:
         None = the moment term is imitated on every slope.
     :param heel_max_slope_deg: |slope| above which the heel term is held at 1, deg; None = it
         is scored on every slope.
+    :param grf_sharpness: k_g of the grf term, 1 / (body weight)^2.
     """
 
     version: int
@@ -80,6 +87,7 @@ class RewardSpec:
     moment_sharpness: float = 1.0
     moment_max_slope_deg: float | None = None
     heel_max_slope_deg: float | None = None
+    grf_sharpness: float = 4.0
 
     def __post_init__(self) -> None:
         names = tuple(name for name, _ in self.weights)
@@ -167,6 +175,9 @@ REWARD_VERSIONS: Mapping[int, RewardSpec] = MappingProxyType({spec.version: spec
     _VERSION_8,
     replace(_VERSION_8, version=9, weights=_weights(
         pose=0.20, velocity=0.0, contact=0.05, grf=0.15, effort=0.05, moment=0.15, heel=0.10)),
+    replace(_VERSION_8, version=10, weights=_weights(
+        pose=0.20, contact=0.05, grf=0.10, effort=0.05, moment=0.15, heel=0.10),
+        grf_sharpness=0.5),
 )})
 
 
