@@ -40,8 +40,10 @@ follows is twice the committed policy's. Measured, not adopted: with k_g = 4 the
 (about 0) above 2.3 body weights, so the weight alone could not lower the landing and the
 policy, with less pose imitation, landed harder (docs/validation.md). Version 10 is version 8
 with the grf term 0.10 (pose 0.20) and k_g = 0.5: 0.78 at 2, 0.24 at 3 and 0.04 at 4 body
-weights, so a softer landing pays over the whole range the policies land in. The versions
-before 7 give the heel term weight 0.
+weights, so a softer landing pays over the whole range the policies land in; its fine-tune
+walked 44 of the 45 table walks with a softer landing but moments less like the adults', and
+its ECN transferred worse (measured, not adopted; docs/validation.md). The versions before 7
+give the heel term weight 0.
 """
 
 from __future__ import annotations
