@@ -16,8 +16,8 @@ from __future__ import annotations
 import json
 import os
 import signal
-import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -264,8 +264,10 @@ def nodes(tmp_path_factory, lease, bad_model_runs):
                 _handshake(probe, ns, started[ns], stamps)
             except TimeoutError as exc:
                 # seen once in CI (cause not found): these tests check the node's fault
-                # behaviour, not its start-up, so it is restarted once with the reason on stderr
-                print(f'test_faults: restarting /{ns}/ecn_node after {exc}', file=sys.stderr)
+                # behaviour, not its start-up, so it is restarted once; the warning shows in
+                # pytest's summary of a passing run too
+                warnings.warn(f'test_faults: restarting /{ns}/ecn_node after {exc}',
+                              RuntimeWarning)
                 started[ns].stop(signal.SIGINT)
                 started[ns] = _start_node(tmp, env, ns, model_dir, attempt=1)
                 _handshake(probe, ns, started[ns], stamps, timeout_s=60.0)
