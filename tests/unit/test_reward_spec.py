@@ -160,8 +160,7 @@ def test_version_10_grf_term_keeps_a_slope_where_the_landings_are():
     assert spec_8.grf_sharpness == 4.0 and spec_10.grf_sharpness == 0.5
     assert (spec_10.weight('grf'), spec_10.weight('pose'), spec_10.weight('velocity')) == (
         0.10, 0.20, 0.05)
-
-    def grf_term(spec, bw):
-        return np.exp(-spec.grf_sharpness * max(0.0, bw - 1.3) ** 2)
-    assert grf_term(spec_8, 3.0) < 1e-4 and grf_term(spec_8, 4.0) < 1e-4
-    assert grf_term(spec_10, 2.0) > grf_term(spec_10, 3.0) > grf_term(spec_10, 4.0) > 0.02
+    assert spec_8.grf_term(3.0, True) < 1e-4 and spec_8.grf_term(4.0, True) < 1e-4
+    assert (spec_10.grf_term(2.0, True) > spec_10.grf_term(3.0, True)
+            > spec_10.grf_term(4.0, True) > 0.02)
+    assert spec_10.grf_term(1.2, True) == 1.0 and spec_10.grf_term(1.0, False) == 0.0

@@ -335,8 +335,7 @@ class ExoWalkEnv(gym.Env):
             'speed': speed,
             'upright': math.exp(-10.0 * (pitch - pitch_ref) ** 2),
             'contact': float(np.mean(stance == loaded)),
-            'grf': (math.exp(-spec.grf_sharpness * max(0.0, grf_bw - 1.3) ** 2)
-                    if loaded.any() else 0.0),
+            'grf': spec.grf_term(grf_bw, bool(loaded.any())),
             'effort': math.exp(-0.05 * float(np.sum((step.bio_nm / mass) ** 2))),
             'moment': (math.exp(-spec.moment_sharpness * float(np.sum(
                 (step.bio_nm[:4] / mass - self.gait.moment_targets(self.phase)) ** 2)))

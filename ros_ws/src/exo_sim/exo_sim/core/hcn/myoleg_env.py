@@ -318,7 +318,7 @@ class MyoLegWalkEnv(gym.Env):
             'speed': math.exp(-spec.speed_sharpness * (v_mps - self.command_mps) ** 2),
             'upright': math.exp(-10.0 * (pitch - pitch_ref) ** 2),
             'contact': float(np.mean(stance == loaded)),
-            'grf': (math.exp(-4.0 * max(0.0, grf_bw - 1.3) ** 2) if loaded.any() else 0.0),
+            'grf': spec.grf_term(grf_bw, bool(loaded.any())),
             'effort': math.exp(-0.05 * float(np.sum((bio / mass) ** 2))),
             'moment': (math.exp(-spec.moment_sharpness * float(np.sum(
                 (total / mass - self.gait.moment_targets(phase)) ** 2)))

@@ -11,7 +11,7 @@ current phase, v_cmd the episode's commanded speed, tau_bio the biological joint
   rad;
 - contact: the fraction of the two feet whose contact state equals the reference stance/swing;
 - grf: ``exp(-k_g * max(0, GRF_total / body weight - 1.3)^2)`` if any foot carries load, else 0
-  (k_g = 4 but in version 10: 0.5);
+  (k_g = 4 but in version 10: 0.5; :meth:`RewardSpec.grf_term`);
 - effort: ``exp(-0.05 * sum (tau_bio / mass)^2)``;
 - moment: ``exp(-k_m * sum over hips, knees (tau_bio / mass - M_ref(phase))^2)`` (N*m/kg),
   held at 1 where |slope| exceeds ``moment_max_slope_deg`` (the reference moments are
@@ -60,6 +60,8 @@ TERMS = ('pose', 'velocity', 'speed', 'upright', 'contact', 'grf', 'effort', 'mo
          'heel')
 #: The version ``ExoWalkEnv`` and ``exo-sim train-hcn`` use unless told otherwise.
 REWARD_VERSION = 3
+#: Total ground force above which the grf term falls, body weights.
+GRF_LIMIT_BW = 1.3
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,16 @@ class RewardSpec:
     def heel_scored(self, slope_deg: float) -> bool:
         """Tell whether the heel term is scored on this slope (deg, incline +)."""
         return self.heel_max_slope_deg is None or abs(slope_deg) <= self.heel_max_slope_deg
+
+    def grf_term(self, grf_bw: float, loaded: bool) -> float:
+        """Return the grf term of one step.
+
+        :param grf_bw: total normal ground force of both feet, body weights.
+        :param loaded: whether any foot carries load (else the term is 0).
+        """
+        if not loaded:
+            return 0.0
+        return math.exp(-self.grf_sharpness * max(0.0, grf_bw - GRF_LIMIT_BW) ** 2)
 
     def total(self, terms: Mapping[str, float]) -> float:
         """Return the reward of one step: the weighted sum of ``terms``.

@@ -115,7 +115,7 @@ def build_summary(records: Sequence[StepRecord], *, commanded_speed_mps: float,
         summary['moments'][k] = {'bio_rms_nm': round(_rms(bio[keep, j]), 3),
                                  'bio_peak_nm': round(float(np.max(np.abs(bio[keep, j]))), 3),
                                  'exo_rms_nm': round(_rms(exo[keep, e]), 3)}
-    grf_r = np.array([r.grf_n[1] for r in records])
+    grf_r = grf[:, 1]
     phase = np.array([r.phase for r in records])
     pairs, source = stride_bounds(t, grf_r, phase)
     pairs = [(a, b) for a, b in pairs if keep[a]]
